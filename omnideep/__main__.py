@@ -1,0 +1,5 @@
+import sys
+
+from omnideep.cli import main
+
+sys.exit(main())
