@@ -9,8 +9,9 @@ OUT ?= out/run
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	@echo 'installing omnideep and its dependencies into $(VENV) (about 2 minutes)...'
+	@$(PY) -m pip install --disable-pip-version-check -e '.[dev]' > $(VENV)/pip.log 2>&1 || { tail -40 $(VENV)/pip.log; exit 1; }
+	$(PY) -c 'import omnideep, torch, open3d'
 	@touch $(STAMP)
 
 setup: $(STAMP)
@@ -18,8 +19,10 @@ setup: $(STAMP)
 run: $(STAMP)
 	$(VENV)/bin/omnideep run --out $(OUT)
 
+# pytest's exit code 5 (no test collected) fails the target like any other failure.
 test: $(STAMP)
-	$(PY) -m pytest -q --benchmark-disable
+	@$(PY) -m pytest -q --benchmark-disable; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing" >&2; fi; exit $$rc
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
