@@ -114,10 +114,19 @@ class ScaramuzzaCamera:
 
         Args:
             degree: degree of the inverse polynomial (OCamCalib uses up to ~12).
-            rho_max: largest radius to cover; defaults to the annulus rim or the image corner.
+            rho_max: largest radius ``rho`` (un-skewed pixels) to cover; defaults to that of
+                the annulus rim or of the farthest image corner, whichever is nearer, times the
+                largest stretch of the inverse affine matrix. (The image diagonal used before
+                overshot the image and degraded the fit to ~9e-3 rad on the real file.)
         """
         if rho_max is None:
-            rho_max = self.r_max if math.isfinite(self.r_max) else math.hypot(self.width, self.height)
+            corner = max(
+                math.hypot(u - self.cx, v - self.cy)
+                for u in (-0.5, self.width - 0.5)
+                for v in (-0.5, self.height - 0.5)
+            )
+            stretch = float(np.linalg.norm(np.linalg.inv([[self.c, self.d], [self.e, 1.0]]), ord=2))
+            rho_max = min(self.r_max, corner) * stretch
         rho = np.linspace(0.0, rho_max, 2000)
         z = np.polynomial.polynomial.polyval(rho, np.asarray(self.ss, dtype=np.float64))
         theta = np.arctan2(z, rho)
