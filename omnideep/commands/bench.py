@@ -1,0 +1,135 @@
+"""``omnideep bench sim [--json OUT]``: simulator throughput on one core.
+
+``sim`` renders the default rig (256x256 omni frame with every ground-truth channel, the
+range camera, laser and sonar) along a tour of a default building, with every library held
+to one thread (Open3D ray casting, torch, OpenCV), and reports the median frames per second
+over ``--repeats`` runs of ``--frames`` frames, plus the median milliseconds per frame of each
+stage the simulator times. A benchmark, not a test: nothing asserts a speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="benchmark", metavar="BENCHMARK", required=True)
+    sim = sub.add_parser("sim", help="simulator frames per second on one core", description=__doc__.splitlines()[0])
+    sim.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the result as JSON")
+    sim.add_argument("--frames", type=int, default=20, help="frames per repeat (default 20)")
+    sim.add_argument("--repeats", type=int, default=5, help="timed repeats (default 5); the median is reported")
+    sim.add_argument("--seed", type=int, default=0, help="building and trajectory seed")
+
+
+def cpu_name() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux, else ``platform.processor()``)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def bench_sim(*, frames: int = 20, repeats: int = 5, seed: int = 0) -> dict[str, Any]:
+    """Time the default rig on one core (see the module docstring).
+
+    Args:
+        frames: frames per repeat.
+        repeats: timed repeats after one warm-up frame.
+        seed: seed of the building and of the tour.
+
+    Returns:
+        JSON-ready result: ``frames_per_s`` (median), ``frames_per_s_repeats``,
+        ``ms_per_frame`` (median), ``stages_ms`` (median per stage), ``cpu``, ``threads``,
+        ``repeats``, ``frames``, image and range camera sizes, triangles.
+    """
+    if frames < 1 or repeats < 1:
+        raise ValueError(f"--frames and --repeats must be >= 1, got {frames} and {repeats}")
+    import cv2
+    import torch
+
+    saved = torch.get_num_threads(), cv2.getNumThreads()
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    try:
+        return _time_default_rig(frames, repeats, seed)
+    finally:
+        torch.set_num_threads(saved[0])
+        cv2.setNumThreads(saved[1])
+
+
+def _time_default_rig(frames: int, repeats: int, seed: int) -> dict[str, Any]:
+    import numpy as np
+
+    from omnideep.sim.building import BuildingConfig, generate_building
+    from omnideep.sim.simulator import (
+        RigConfig,
+        Simulator,
+        TrajectoryConfig,
+        frame_rng,
+        sequence_trajectory,
+    )
+
+    building = generate_building(BuildingConfig(), seed=seed, style="office")
+    rig = RigConfig()
+    sim = Simulator(building, rig, nthreads=1)
+    root = np.random.SeedSequence([seed, 0])
+    poses = sequence_trajectory(building, TrajectoryConfig(num_frames=frames), seed=root).poses
+    sim.render(poses[0], rng=frame_rng(root, 0))  # warm-up: caches, first-call costs
+    rates, per_frame, stages = [], [], []
+    for _ in range(repeats):
+        timings: dict[str, float] = {}
+        t0 = time.perf_counter()
+        for k, pose in enumerate(poses):
+            sim.render(pose, rng=frame_rng(root, k), timings=timings)
+        dt = time.perf_counter() - t0
+        rates.append(len(poses) / dt)
+        per_frame.append(dt * 1e3 / len(poses))
+        stages.append({key: v / len(poses) for key, v in timings.items()})
+    stage_names = sorted({k for s in stages for k in s})
+    camera = rig.camera
+    return {
+        "benchmark": "sim",
+        "frames_per_s": statistics.median(rates),
+        "frames_per_s_repeats": rates,
+        "ms_per_frame": statistics.median(per_frame),
+        "stages_ms": {k: statistics.median(s.get(k, 0.0) for s in stages) for k in stage_names},
+        "repeats": repeats,
+        "frames": len(poses),
+        "threads": 1,
+        "cpu": cpu_name(),
+        "omni_image": [camera.height, camera.width],
+        "rangecam_image": [rig.rangecam.height, rig.rangecam.width],
+        "triangles": sim.scene.num_triangles,
+        "python": platform.python_version(),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.benchmark != "sim":  # argparse only offers "sim"
+        print(f"bench: unknown benchmark {args.benchmark!r}", file=sys.stderr)
+        return 2
+    try:
+        result = bench_sim(frames=args.frames, repeats=args.repeats, seed=args.seed)
+    except ValueError as e:
+        print(f"bench: {e}", file=sys.stderr)
+        return 2
+    stages = ", ".join(f"{k} {v:.1f}" for k, v in result["stages_ms"].items())
+    print(
+        f"sim: {result['frames_per_s']:.1f} frames/s on one core ({result['ms_per_frame']:.1f} ms/frame, median of "
+        f"{result['repeats']} x {result['frames']} frames) on {result['cpu']}\n  stages (ms/frame): {stages}"
+    )
+    if args.json is not None:
+        from omnideep.io import atomic_write_text
+
+        atomic_write_text(args.json, json.dumps(result, indent=2) + "\n")
+    return 0

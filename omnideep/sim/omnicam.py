@@ -1,0 +1,539 @@
+"""The omnidirectional (catadioptric) camera: rays, ray casting, ground truth and image formation.
+
+Rendering one omni frame is four named steps:
+
+1. **rays** (once per camera, cached by :func:`omni_geometry`): every pixel centre inside the
+   mirror annulus is lifted with the camera model's ``unproject`` to a unit ray in the omni
+   camera frame, then rotated into the robot frame (``omnideep.geometry.frames``); the
+   viewpoint sits ``camera_height`` above the floor on the robot's ``z`` axis;
+2. **cast**: the rays are turned by the robot's yaw, placed at its position and cast into the
+   world (:class:`omnideep.sim.scene.Scene`);
+3. **ground truth** per pixel (:func:`omni_ground_truth`): semantic class
+   (:data:`omnideep.classes.SEMANTIC`, ``void`` where a ray leaves the building), layout class
+   (:data:`omnideep.classes.LAYOUT`) from the hit normal expressed in the *robot* frame
+   (plane-x / plane-y / plane-z by its dominant axis), instance ids, range along the ray and
+   the valid mask (the annulus);
+4. **image formation** (:func:`apply_camera_effects`): the shaded linear radiance of the hits
+   (``sim/appearance.shade`` or any shader) is composed with the camera's own reflection in the
+   blind spot, then exposure, white balance, vignetting, optical blur, sensor noise, gamma,
+   the black outside the mirror rim and JPEG compression are applied.
+
+Frames and image axes follow docs/CONVENTIONS.md: robot forward is image up, robot left is
+image left.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from omnideep.classes import IGNORE, SEMANTIC
+from omnideep.geometry.camera import CameraModel, pixel_grid
+from omnideep.geometry.catadioptric import UnifiedCamera
+from omnideep.geometry.frames import omni_camera_to_robot
+from omnideep.sim.robot import config_from_dict
+from omnideep.sim.scene import Hits, Scene
+
+__all__ = [
+    "CameraEffects",
+    "OmniGeometry",
+    "OmniRender",
+    "Shader",
+    "default_omni_camera",
+    "omni_geometry",
+    "cast_omni",
+    "omni_ground_truth",
+    "layout_from_normals",
+    "apply_camera_effects",
+    "render_omni",
+    "NO_INSTANCE",
+]
+
+#: ``omni_instance`` value of pixels that see no surface (outside the annulus or a miss).
+NO_INSTANCE = -1
+
+#: ``shader(hits, origins (N, 3), directions (N, 3), rng) -> (N, 3)`` float32 linear RGB.
+Shader = Callable[[Hits, np.ndarray, np.ndarray, np.random.Generator], np.ndarray]
+
+_VOID = SEMANTIC.index("void")
+
+
+def default_omni_camera(
+    size: int = 256,
+    *,
+    xi: float = 0.85,
+    theta_min_deg: float = 27.5,
+    theta_max_deg: float = 102.5,
+    rim_margin_px: float = 2.0,
+) -> UnifiedCamera:
+    """A hyperbolic-mirror omni camera looking down at the floor (thesis 1.1: 75 deg vertical FOV).
+
+    The mirror rim (``r_max``) sees rays ``theta_max_deg`` from the nadir (12.5 deg above the
+    horizon by default) and the blind spot's edge (``r_min``) rays ``theta_min_deg`` from it,
+    which hit the floor about 0.55 m from the robot's centre at a 1.1 m camera height,
+    beyond the Pioneer's body.
+
+    Args:
+        size: image width and height, pixels.
+        xi: mirror parameter of the unified model (hyperbolic: 0 < xi < 1).
+        theta_min_deg, theta_max_deg: angles from the optical axis of the rays at the blind
+            spot's edge and at the mirror rim, degrees.
+        rim_margin_px: gap between the rim circle and the image border, pixels.
+    """
+    if not 0.0 <= theta_min_deg < theta_max_deg < 180.0:
+        raise ValueError(
+            f"need 0 <= theta_min_deg < theta_max_deg < 180, got {theta_min_deg}, {theta_max_deg}"
+        )
+    c = (size - 1) / 2.0
+    r_max = size / 2.0 - rim_margin_px
+    t_max, t_min = math.radians(theta_max_deg), math.radians(theta_min_deg)
+    if math.cos(t_max) + xi <= 0:
+        raise ValueError(
+            f"theta_max_deg={theta_max_deg} is beyond what a mirror with xi={xi} images"
+        )
+    f = r_max * (math.cos(t_max) + xi) / math.sin(t_max)
+    r_min = f * math.sin(t_min) / (math.cos(t_min) + xi)
+    return UnifiedCamera(
+        xi=xi, fx=f, fy=f, cx=c, cy=c, width=size, height=size, r_min=r_min, r_max=r_max
+    )
+
+
+@dataclass(frozen=True)
+class CameraEffects:
+    """How the omni camera turns linear radiance into an 8-bit image.
+
+    Attributes:
+        exposure: fixed gain on the linear radiance.
+        auto_exposure: scale the gain so that the mean intensity of the annulus becomes
+            ``auto_exposure_target`` (within ``exposure_range``).
+        auto_exposure_target: mean linear intensity the auto-exposure aims at.
+        exposure_range: ``(min, max)`` gain the auto-exposure may choose.
+        exposure_jitter: std of the log gain, drawn per frame.
+        white_balance_jitter: std of the log per-channel gain, drawn per frame.
+        vignetting: relative loss of intensity at the mirror rim,
+            ``gain = 1 - vignetting (r / r_max)^2``.
+        blur_sigma_px: Gaussian optical blur, pixels (0: none).
+        shot_noise: photon noise variance per unit linear intensity.
+        read_noise: read-out noise std, linear intensity units.
+        gamma: display gamma of the 8-bit encoding.
+        jpeg_quality: JPEG quality 1..100 of the compressed image; 0 stores it uncompressed.
+        blind_spot: draw the camera's own reflection in the blind spot (else leave it black).
+    """
+
+    exposure: float = 1.0
+    auto_exposure: bool = True
+    auto_exposure_target: float = 0.2
+    exposure_range: tuple[float, float] = (0.3, 6.0)
+    exposure_jitter: float = 0.12
+    white_balance_jitter: float = 0.03
+    vignetting: float = 0.35
+    blur_sigma_px: float = 0.6
+    shot_noise: float = 0.0015
+    read_noise: float = 0.004
+    gamma: float = 2.2
+    jpeg_quality: int = 90
+    blind_spot: bool = True
+
+    def __post_init__(self) -> None:
+        checks = {
+            "exposure": self.exposure > 0,
+            "auto_exposure_target": self.auto_exposure_target > 0,
+            "exposure_range": 0 < self.exposure_range[0] <= self.exposure_range[1],
+            "exposure_jitter": self.exposure_jitter >= 0,
+            "white_balance_jitter": self.white_balance_jitter >= 0,
+            "vignetting": 0 <= self.vignetting < 1,
+            "blur_sigma_px": self.blur_sigma_px >= 0,
+            "shot_noise": self.shot_noise >= 0,
+            "read_noise": self.read_noise >= 0,
+            "gamma": self.gamma > 0,
+            "jpeg_quality": 0 <= self.jpeg_quality <= 100,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"CameraEffects: invalid value for {bad}: {self}")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "camera_effects") -> CameraEffects:
+        return config_from_dict(cls, data, source=source)
+
+    @classmethod
+    def ideal(cls) -> CameraEffects:
+        """No exposure change, vignetting, blur, noise or compression (gamma only)."""
+        return cls(
+            auto_exposure=False,
+            exposure_jitter=0.0,
+            white_balance_jitter=0.0,
+            vignetting=0.0,
+            blur_sigma_px=0.0,
+            shot_noise=0.0,
+            read_noise=0.0,
+            jpeg_quality=0,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class OmniGeometry:
+    """The per-camera constants of rendering, computed once (:func:`omni_geometry`).
+
+    Attributes:
+        camera: the camera model.
+        camera_height: height of the viewpoint above the floor, metres.
+        pixel_index: ``(N,)`` int64 flat indices (``v * W + u``) of the annulus pixels, in
+            :func:`tile_order`.
+        rays_robot: ``(N, 3)`` float32 unit rays of those pixels in the robot frame.
+        valid: ``(H, W)`` bool, the annulus.
+        radius: ``(H, W)`` float32 distance of each pixel centre from the mirror centre, pixels.
+        r_min, r_max: blind-spot and rim radii, pixels.
+    """
+
+    camera: CameraModel
+    camera_height: float
+    pixel_index: np.ndarray
+    rays_robot: np.ndarray
+    valid: np.ndarray
+    radius: np.ndarray
+    r_min: float
+    r_max: float
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.valid.shape
+
+
+def tile_order(rows: np.ndarray, cols: np.ndarray, tile: int = 8) -> np.ndarray:
+    """A permutation visiting pixels tile by tile (``tile x tile`` blocks, row-major inside).
+
+    Casting rays in this order keeps neighbouring rays together, which makes the ray caster's
+    traversal ~10% cheaper than scan-line order (measured with Open3D on one core).
+    """
+    return np.lexsort((cols % tile, rows % tile, cols // tile, rows // tile))
+
+
+@functools.lru_cache(maxsize=16)
+def omni_geometry(camera: CameraModel, camera_height: float) -> OmniGeometry:
+    """Rays of the annulus pixels of ``camera`` in the robot frame (cached per camera and height).
+
+    Args:
+        camera: any omnideep camera model (hashable frozen dataclass) with an ``annulus``.
+        camera_height: viewpoint height above the floor, metres (> 0).
+    """
+    if camera_height <= 0:
+        raise ValueError(f"camera_height must be > 0 metres, got {camera_height}")
+    h, w = camera.height, camera.width
+    annulus = camera.annulus
+    pixels = pixel_grid(h, w, dtype=torch.float64)
+    valid = camera.valid_pixels(pixels).numpy()
+    rays_cam = camera.unproject(pixels[torch.from_numpy(valid)])
+    rays_robot = omni_camera_to_robot(rays_cam, 0.0).numpy().astype(np.float32)
+    ok = np.isfinite(rays_robot).all(axis=1)
+    flat = np.flatnonzero(valid.ravel())
+    if not ok.all():  # pixels without a ray (beyond the image of the sphere) are not valid
+        valid.ravel()[flat[~ok]] = False
+        flat, rays_robot = flat[ok], rays_robot[ok]
+    order = tile_order(flat // w, flat % w)
+    flat, rays_robot = flat[order], rays_robot[order]
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+    radius = np.hypot(u - annulus.cx, v - annulus.cy).astype(np.float32)
+    r_max = min(
+        float(annulus.r_max),
+        float(np.hypot(max(annulus.cx, w - annulus.cx), max(annulus.cy, h - annulus.cy))),
+    )
+    return OmniGeometry(
+        camera=camera,
+        camera_height=float(camera_height),
+        pixel_index=flat.astype(np.int64),
+        rays_robot=np.ascontiguousarray(rays_robot),
+        valid=valid,
+        radius=radius,
+        r_min=float(annulus.r_min),
+        r_max=r_max,
+    )
+
+
+def _pose(pose: np.ndarray) -> np.ndarray:
+    p = np.asarray(pose, dtype=np.float64)
+    if p.shape != (3,):
+        raise ValueError(f"pose must have shape (3,) as (x, y, yaw), got {p.shape}")
+    return p
+
+
+def rays_to_world(
+    pose: np.ndarray, rays_robot: np.ndarray, origin_robot: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Robot-frame rays ``(N, 3)`` from one robot-frame point ``(3,)`` into world ``origins, directions``.
+
+    Args:
+        pose: ``(3,)`` robot pose ``(x, y, yaw)`` in the world.
+        rays_robot: ``(N, 3)`` unit directions in the robot frame.
+        origin_robot: ``(3,)`` ray origin in the robot frame, metres.
+
+    Returns:
+        ``origins (N, 3)`` (a broadcast view) and ``directions (N, 3)``, float32, world frame.
+    """
+    x, y, yaw = _pose(pose)
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)
+    directions = rays_robot @ rot.T
+    o = np.asarray(origin_robot, dtype=np.float64)
+    origin = np.array([x + c * o[0] - s * o[1], y + s * o[0] + c * o[1], o[2]], dtype=np.float32)
+    return np.broadcast_to(origin, directions.shape), directions
+
+
+def cast_omni(
+    scene: Scene, pose: np.ndarray, geometry: OmniGeometry
+) -> tuple[Hits, np.ndarray, np.ndarray]:
+    """Cast the annulus rays from the robot at ``pose``.
+
+    Returns:
+        ``hits`` (``N`` rays, in ``geometry.pixel_index`` order), ``origins (N, 3)`` and
+        ``directions (N, 3)`` in the world frame.
+    """
+    origins, directions = rays_to_world(
+        pose, geometry.rays_robot, np.array([0.0, 0.0, geometry.camera_height])
+    )
+    return scene.cast(origins, directions), origins, directions
+
+
+def layout_from_normals(normals_world: np.ndarray, yaw: float, hit: np.ndarray) -> np.ndarray:
+    """Layout class ids (:data:`omnideep.classes.LAYOUT`) of surface normals, in the robot frame.
+
+    The normal is turned by ``-yaw`` into the robot frame; its dominant axis gives plane-x
+    (0: facing the robot's forward/backward), plane-y (1: its left/right) or plane-z (2:
+    horizontal surfaces). Rays without a hit get ``IGNORE``.
+
+    Args:
+        normals_world: ``(N, 3)`` unit normals, world frame.
+        yaw: robot yaw, radians.
+        hit: ``(N,)`` bool.
+
+    Returns:
+        ``(N,)`` uint8.
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    n = np.abs(normals_world)
+    # |R(-yaw) n| per axis; z is unchanged by a yaw.
+    ax = np.abs(c * normals_world[:, 0] + s * normals_world[:, 1])
+    ay = np.abs(-s * normals_world[:, 0] + c * normals_world[:, 1])
+    layout = np.where(n[:, 2] >= np.maximum(ax, ay), 2, np.where(ax >= ay, 0, 1)).astype(np.uint8)
+    layout[~hit] = IGNORE
+    return layout
+
+
+def omni_ground_truth(hits: Hits, yaw: float, geometry: OmniGeometry) -> dict[str, np.ndarray]:
+    """Per-pixel ground truth images from the hits of the annulus rays.
+
+    Returns:
+        ``range`` (H, W) float32 metres along the ray (0 where invalid or nothing was hit),
+        ``semantic`` (H, W) uint8 (``IGNORE`` outside the annulus, ``void`` for misses),
+        ``layout`` (H, W) uint8 (``IGNORE`` outside the annulus and for misses),
+        ``instance`` (H, W) int32 (:data:`NO_INSTANCE` outside the annulus and for misses),
+        ``valid`` (H, W) bool.
+    """
+    h, w = geometry.shape
+    idx = geometry.pixel_index
+    rng_img = np.zeros(h * w, np.float32)
+    rng_img[idx] = np.where(hits.hit, hits.t, 0.0)
+    semantic = np.full(h * w, IGNORE, np.uint8)
+    semantic[idx] = np.where(hits.hit, hits.semantic, _VOID)
+    layout = np.full(h * w, IGNORE, np.uint8)
+    layout[idx] = layout_from_normals(hits.normal, yaw, hits.hit)
+    instance = np.full(h * w, NO_INSTANCE, np.int32)
+    instance[idx] = np.where(hits.hit, hits.object_id, NO_INSTANCE)
+    return {
+        "range": rng_img.reshape(h, w),
+        "semantic": semantic.reshape(h, w),
+        "layout": layout.reshape(h, w),
+        "instance": instance.reshape(h, w),
+        "valid": geometry.valid.copy(),
+    }
+
+
+@dataclass(frozen=True, eq=False)
+class _EffectMaps:
+    """Per-camera constants of image formation (cached by :func:`_effect_maps`)."""
+
+    vignette_rays: np.ndarray  # (N, 1) float32 vignetting gain of the annulus rays
+    reflection: np.ndarray  # (H*W, 3) float32 vignetted radiance of the camera's reflection
+    outside: np.ndarray  # (K,) int64 flat pixel indices beyond the mirror rim
+
+
+@functools.lru_cache(maxsize=16)
+def _effect_maps(geometry: OmniGeometry, vignetting: float) -> _EffectMaps:
+    r = geometry.radius.ravel()
+    gain = (1.0 - vignetting * np.clip(r / geometry.r_max, 0.0, 1.0) ** 2).astype(np.float32)
+    # The blind spot mirrors the camera itself: a black lens, a metallic lens ring and the dark
+    # camera body, out to the blind spot's edge (linear radiance, before exposure).
+    rel = r / max(geometry.r_min, 1e-6)
+    body = np.select([rel < 0.35, rel < 0.5, rel < 1.0], [0.004, 0.07, 0.025], default=0.0).astype(
+        np.float32
+    )
+    reflection = (body * gain)[:, None] * np.array([1.0, 1.0, 1.08], np.float32)[None, :]
+    reflection[geometry.valid.ravel()] = 0.0
+    return _EffectMaps(
+        vignette_rays=np.ascontiguousarray(gain[geometry.pixel_index][:, None]),
+        reflection=np.ascontiguousarray(reflection, dtype=np.float32),
+        outside=np.flatnonzero(r > geometry.r_max + 0.5),
+    )
+
+
+def _scatter_rows(image: np.ndarray, index: np.ndarray, rows: np.ndarray) -> None:
+    """``image[index] = rows`` for float32 ``(M, 3)`` arrays, as one 12-byte record per row."""
+    target = image.view(np.dtype((np.void, 12))).reshape(-1)
+    np.put(
+        target,
+        index,
+        np.ascontiguousarray(rows, dtype=np.float32).view(np.dtype((np.void, 12))).reshape(-1),
+    )
+
+
+def apply_camera_effects(
+    radiance: np.ndarray,
+    geometry: OmniGeometry,
+    effects: CameraEffects,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Linear radiance of the annulus rays -> the camera's 8-bit RGB image.
+
+    Steps: exposure (auto + jitter) and white balance -> compose the optical image (vignetted
+    radiance in the annulus, the camera's reflection in the blind spot) -> optical blur ->
+    sensor noise (shot + read) -> gamma and 8-bit quantisation ->
+    black beyond the mirror rim -> JPEG.
+
+    Args:
+        radiance: ``(N, 3)`` float linear RGB of the rays in ``geometry.pixel_index`` order.
+        geometry: the camera's cached geometry.
+        effects: the camera effects.
+        rng: random generator (exposure, white balance and noise draws).
+
+    Returns:
+        ``(H, W, 3)`` uint8 RGB.
+    """
+    if radiance.shape != (len(geometry.pixel_index), 3):
+        raise ValueError(
+            f"radiance must have shape ({len(geometry.pixel_index)}, 3) (one row per annulus ray), got {radiance.shape}"
+        )
+    h, w = geometry.shape
+    maps = _effect_maps(geometry, effects.vignetting)
+    # Step 1: exposure (auto + jitter) and white balance, as one gain per channel.
+    gain = effects.exposure
+    if effects.auto_exposure:
+        mean = float(radiance.mean()) if len(radiance) else 0.0
+        auto = effects.auto_exposure_target / max(mean, 1e-6)
+        gain *= min(max(auto, effects.exposure_range[0]), effects.exposure_range[1])
+    draws = rng.standard_normal(4)
+    gain *= math.exp(effects.exposure_jitter * draws[0])
+    channel_gain = (gain * np.exp(effects.white_balance_jitter * draws[1:])).astype(np.float32)
+    # Step 2: compose the vignetted optical image.
+    img = np.empty((h * w, 3), np.float32)
+    if effects.blind_spot:
+        np.multiply(maps.reflection, channel_gain[None, :], out=img)
+    else:
+        img.fill(0.0)
+    _scatter_rows(
+        img, geometry.pixel_index, radiance * (maps.vignette_rays * channel_gain[None, :])
+    )
+    img = img.reshape(h, w, 3)
+    # Step 3: optical blur.
+    if effects.blur_sigma_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), effects.blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
+    np.maximum(img, 0.0, out=img)
+    # Step 4: sensor noise, independent per pixel and channel: uniform draws with the std of
+    # shot + read noise (as good as Gaussian ones once quantised to 8 bits, at a third the cost).
+    if effects.shot_noise > 0 or effects.read_noise > 0:
+        std = img * np.float32(effects.shot_noise)
+        std += np.float32(effects.read_noise**2)
+        cv2.sqrt(std, std)
+        noise = rng.random(img.shape, dtype=np.float32)
+        noise -= np.float32(0.5)
+        noise *= np.float32(2.0 * math.sqrt(3.0))
+        noise *= std
+        img += noise
+    # Step 5: gamma and 8-bit quantisation (rounded, saturated); black beyond the rim.
+    np.clip(img, 0.0, 1.0, out=img)
+    cv2.pow(img, 1.0 / effects.gamma, img)
+    out = cv2.convertScaleAbs(img, alpha=255.0)
+    out.reshape(h * w, 3)[maps.outside] = 0
+    # Step 6: JPEG compression (OpenCV encodes BGR).
+    if effects.jpeg_quality > 0:
+        ok, buf = cv2.imencode(
+            ".jpg", out[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(effects.jpeg_quality)]
+        )
+        if not ok:
+            raise RuntimeError("cv2.imencode failed to JPEG-encode the omni image")
+        out = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[:, :, ::-1])
+    return out
+
+
+@dataclass
+class OmniRender:
+    """One rendered omni frame and its ground truth (all ``(H, W)`` like the image).
+
+    Attributes:
+        rgb: ``(H, W, 3)`` uint8.
+        range: float32 metres along each pixel's ray; 0 where invalid or no surface.
+        semantic: uint8 :data:`omnideep.classes.SEMANTIC` ids; ``IGNORE`` outside the annulus.
+        layout: uint8 :data:`omnideep.classes.LAYOUT` ids; ``IGNORE`` where there is no surface.
+        instance: int32 object ids (0 = structure); :data:`NO_INSTANCE` where there is none.
+        valid: bool, the annulus.
+    """
+
+    rgb: np.ndarray
+    range: np.ndarray
+    semantic: np.ndarray
+    layout: np.ndarray
+    instance: np.ndarray
+    valid: np.ndarray
+
+
+def _tick(timings: dict[str, float] | None, key: str, t0: float) -> float:
+    t1 = time.perf_counter()
+    if timings is not None:
+        timings[key] = timings.get(key, 0.0) + (t1 - t0) * 1e3
+    return t1
+
+
+def render_omni(
+    scene: Scene,
+    shader: Shader,
+    pose: np.ndarray,
+    geometry: OmniGeometry,
+    effects: CameraEffects,
+    rng: np.random.Generator,
+    *,
+    timings: dict[str, float] | None = None,
+) -> OmniRender:
+    """Render the omni camera of a robot at ``pose``.
+
+    Args:
+        scene: the world to cast into.
+        shader: linear radiance of hits (e.g. ``functools.partial(appearance.shade, building)``).
+        pose: ``(3,)`` robot pose ``(x, y, yaw)``, world frame.
+        geometry: the camera's cached geometry (:func:`omni_geometry`).
+        effects: image-formation effects.
+        rng: random generator; the shader and the effects draw from two streams spawned from it.
+        timings: if given, milliseconds per stage are added to it (``omni_cast``,
+            ``omni_ground_truth``, ``omni_shade``, ``omni_effects``).
+
+    Returns:
+        :class:`OmniRender`.
+    """
+    pose = _pose(pose)
+    shade_rng, effects_rng = rng.spawn(2)
+    t = time.perf_counter()
+    hits, origins, directions = cast_omni(scene, pose, geometry)
+    t = _tick(timings, "omni_cast", t)
+    gt = omni_ground_truth(hits, float(pose[2]), geometry)
+    t = _tick(timings, "omni_ground_truth", t)
+    radiance = np.asarray(shader(hits, origins, directions, shade_rng), dtype=np.float32)
+    t = _tick(timings, "omni_shade", t)
+    rgb = apply_camera_effects(radiance, geometry, effects, effects_rng)
+    _tick(timings, "omni_effects", t)
+    return OmniRender(rgb=rgb, **gt)

@@ -1,0 +1,279 @@
+"""The frontal range camera (PMD time-of-flight or Kinect), tilted towards the floor.
+
+A pinhole depth camera with known extrinsics on the robot (docs/CONVENTIONS.md: OpenCV axes,
+``z`` forward along the optical axis, ``x`` right, ``y`` down). Rendering is:
+
+1. **rays** (cached per config): one unit ray per pixel centre through the pinhole, rotated
+   by the mount's downward tilt into the robot frame;
+2. **cast** from the optical centre into the world;
+3. **depth**: the ``z`` depth along the optical axis, ``t * ray_z``;
+4. **noise**: Gaussian with a std growing with depth, ``sigma(z) = noise_a + noise_b z + noise_c z^2``;
+5. **dropouts** (0 = no return): a random fraction ``dropout_rate`` of pixels, surfaces whose
+   returned signal ``reflectivity * cos(incidence) / (z / 1 m)^2`` is below
+   ``min_signal`` (dark or oblique surfaces far away), incidence beyond
+   ``max_incidence_deg``, and anything outside ``[min_range, max_range]``.
+
+Presets: :meth:`RangeCameraConfig.pmd` (PMD 204x204 over 40x40 deg, chapters 2-3 of the
+thesis) and :meth:`RangeCameraConfig.kinect` (320x240 over 57x43 deg, later chapters).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from omnideep.sim.omnicam import rays_to_world, tile_order
+from omnideep.sim.robot import config_from_dict
+from omnideep.sim.scene import Hits, Scene
+
+__all__ = [
+    "RangeCameraConfig",
+    "RangeCameraGeometry",
+    "range_camera_geometry",
+    "range_camera_rotation",
+    "render_range_camera",
+    "Reflectivity",
+    "material_reflectivity",
+]
+
+#: ``reflectivity(hits) -> (N,)`` float in [0, 1] of the surfaces at the infrared wavelength.
+Reflectivity = Callable[[Hits], np.ndarray]
+
+
+@dataclass(frozen=True)
+class RangeCameraConfig:
+    """A range camera and its mount on the robot.
+
+    Attributes:
+        width, height: depth image size, pixels.
+        hfov_deg, vfov_deg: horizontal and vertical field of view, degrees.
+        position: ``(x, y, z)`` of the optical centre in the robot frame, metres.
+        tilt_deg: downward pitch of the optical axis below the horizontal, degrees.
+        min_range, max_range: depths outside this interval give no return, metres.
+        noise_a, noise_b, noise_c: depth noise std ``a + b z + c z^2`` (metres, dimensionless,
+            per metre); must be >= 0 over the working range.
+        dropout_rate: fraction of pixels without a return regardless of the surface.
+        min_signal: smallest ``reflectivity cos(incidence) / z^2`` that still returns.
+        max_incidence_deg: surfaces seen more obliquely than this give no return, degrees.
+        default_reflectivity: surface reflectivity where no reflectivity function is given.
+    """
+
+    width: int = 204
+    height: int = 204
+    hfov_deg: float = 40.0
+    vfov_deg: float = 40.0
+    position: tuple[float, float, float] = (0.12, 0.0, 0.95)
+    tilt_deg: float = 32.0
+    min_range: float = 0.3
+    max_range: float = 7.0
+    noise_a: float = 0.005
+    noise_b: float = 0.005
+    noise_c: float = 0.001
+    dropout_rate: float = 0.01
+    min_signal: float = 0.004
+    max_incidence_deg: float = 80.0
+    default_reflectivity: float = 0.5
+
+    def __post_init__(self) -> None:
+        checks = {
+            "width/height": self.width > 0 and self.height > 0,
+            "hfov_deg/vfov_deg": 0 < self.hfov_deg < 180 and 0 < self.vfov_deg < 180,
+            "min_range/max_range": 0 <= self.min_range < self.max_range,
+            "noise_a/noise_b/noise_c": self.noise_a >= 0
+            and self.noise_c >= 0
+            and all(
+                self.noise_a + self.noise_b * z + self.noise_c * z * z >= 0
+                for z in np.linspace(self.min_range, self.max_range, 16)
+            ),
+            "dropout_rate": 0 <= self.dropout_rate <= 1,
+            "min_signal": self.min_signal >= 0,
+            "max_incidence_deg": 0 < self.max_incidence_deg <= 90,
+            "default_reflectivity": 0 <= self.default_reflectivity <= 1,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"RangeCameraConfig: invalid value for {bad}: {self}")
+
+    @classmethod
+    def pmd(cls, **overrides: Any) -> RangeCameraConfig:
+        """The PMD time-of-flight camera: 204x204 pixels over 40x40 deg, ~2 cm depth noise at 2 m."""
+        return dataclasses.replace(cls(), **overrides)
+
+    @classmethod
+    def kinect(cls, **overrides: Any) -> RangeCameraConfig:
+        """The Kinect: 320x240 over 57x43 deg, 0.5-4.5 m, noise ``1.2 mm + 1.9 mm (z - 0.4)^2``
+        (Khoshelham & Elberink 2012), structured light failing on dark or oblique surfaces."""
+        kinect = cls(
+            width=320,
+            height=240,
+            hfov_deg=57.0,
+            vfov_deg=43.0,
+            min_range=0.5,
+            max_range=4.5,
+            noise_a=0.0012 + 0.0019 * 0.16,
+            noise_b=-0.0019 * 0.8,
+            noise_c=0.0019,
+            dropout_rate=0.02,
+            min_signal=0.02,
+            max_incidence_deg=75.0,
+        )
+        return dataclasses.replace(kinect, **overrides)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "rangecam") -> RangeCameraConfig:
+        """Build from a mapping; an optional ``preset`` (``"pmd"`` or ``"kinect"``) gives the
+        defaults the other keys override."""
+        data = dict(data)
+        preset = data.pop("preset", "pmd")
+        presets = {"pmd": cls.pmd, "kinect": cls.kinect}
+        if preset not in presets:
+            raise ValueError(f"{source}.preset must be one of {sorted(presets)}, got {preset!r}")
+        return config_from_dict(cls, data, source=source, base=presets[preset]())
+
+    @property
+    def robot_from_camera(self) -> np.ndarray:
+        """``(4, 4)`` extrinsics: camera-frame points (OpenCV axes, metres) to the robot frame."""
+        t = np.eye(4)
+        t[:3, :3] = range_camera_rotation(self.tilt_deg)
+        t[:3, 3] = self.position
+        return t
+
+    @property
+    def camera_matrix(self) -> np.ndarray:
+        """``(3, 3)`` pinhole intrinsics ``K`` (pixel centres at integer coordinates)."""
+        fx, fy, cx, cy = self.intrinsics
+        return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def intrinsics(self) -> tuple[float, float, float, float]:
+        """``(fx, fy, cx, cy)`` in pixels of the pinhole (pixel centres at integer coordinates)."""
+        fx = (self.width / 2.0) / math.tan(math.radians(self.hfov_deg) / 2.0)
+        fy = (self.height / 2.0) / math.tan(math.radians(self.vfov_deg) / 2.0)
+        return fx, fy, (self.width - 1) / 2.0, (self.height - 1) / 2.0
+
+
+def material_reflectivity(albedo: np.ndarray) -> Reflectivity:
+    """A reflectivity function from a per-material albedo table.
+
+    Args:
+        albedo: ``(M, 3)`` linear RGB (or ``(M,)``) albedo of each material id; the mean over
+            the channels stands in for the infrared reflectivity.
+
+    Returns:
+        ``reflectivity(hits) -> (N,)`` float32; 0 for misses and unknown material ids.
+    """
+    table = np.asarray(albedo, np.float32)
+    table = table.mean(axis=1) if table.ndim == 2 else table.reshape(-1)
+    table = np.concatenate([table, [0.0]]).astype(np.float32)  # index -1 (a miss) reads 0
+
+    def reflectivity(hits: Hits) -> np.ndarray:
+        m = np.asarray(hits.material)
+        return table[np.where((m >= 0) & (m < len(table) - 1), m, -1)]
+
+    return reflectivity
+
+
+def range_camera_rotation(tilt_deg: float) -> np.ndarray:
+    """``R_robot_from_camera`` (3, 3) for a camera looking forward, pitched ``tilt_deg`` down.
+
+    Columns are the camera's ``x`` (right = robot ``-y``), ``y`` (down, tilted) and ``z``
+    (the optical axis, forward and down) in robot coordinates.
+    """
+    t = math.radians(tilt_deg)
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[0.0, -s, c], [-1.0, 0.0, 0.0], [0.0, -c, -s]])
+
+
+@dataclass(frozen=True, eq=False)
+class RangeCameraGeometry:
+    """Cached rays of a range camera.
+
+    Attributes:
+        rays_robot: ``(H*W, 3)`` float32 unit rays in the robot frame, in
+            :func:`omnideep.sim.omnicam.tile_order`.
+        ray_z: ``(H*W,)`` float32 component of each unit ray along the optical axis.
+        pixel_index: ``(H*W,)`` int64 row-major pixel index of each ray.
+        origin_robot: ``(3,)`` optical centre in the robot frame, metres.
+    """
+
+    rays_robot: np.ndarray
+    ray_z: np.ndarray
+    pixel_index: np.ndarray
+    origin_robot: np.ndarray
+
+
+@functools.lru_cache(maxsize=8)
+def range_camera_geometry(config: RangeCameraConfig) -> RangeCameraGeometry:
+    """Rays of every pixel of the range camera (cached per config)."""
+    fx, fy, cx, cy = config.intrinsics
+    v, u = np.mgrid[0 : config.height, 0 : config.width].astype(np.float64)
+    rays = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], axis=-1).reshape(-1, 3)
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    order = tile_order(v.ravel().astype(np.int64), u.ravel().astype(np.int64))
+    rays = rays[order]
+    rays_robot = rays @ range_camera_rotation(config.tilt_deg).T
+    return RangeCameraGeometry(
+        rays_robot=np.ascontiguousarray(rays_robot, dtype=np.float32),
+        ray_z=rays[:, 2].astype(np.float32),
+        pixel_index=order.astype(np.int64),
+        origin_robot=np.asarray(config.position, dtype=np.float64),
+    )
+
+
+def render_range_camera(
+    scene: Scene,
+    pose: np.ndarray,
+    config: RangeCameraConfig,
+    rng: np.random.Generator,
+    *,
+    reflectivity: Reflectivity | None = None,
+) -> np.ndarray:
+    """Depth image of the range camera on a robot at ``pose``.
+
+    Args:
+        scene: the world.
+        pose: ``(3,)`` robot pose ``(x, y, yaw)``, world frame.
+        config: the camera and its mount.
+        rng: random generator (noise and random dropouts).
+        reflectivity: infrared reflectivity of the hit surfaces; ``config.default_reflectivity``
+            everywhere if ``None``.
+
+    Returns:
+        ``(height, width)`` float32 z depth in metres, 0 where there is no return.
+    """
+    geometry = range_camera_geometry(config)
+    # Step 1-2: rays into the world and cast.
+    origins, directions = rays_to_world(pose, geometry.rays_robot, geometry.origin_robot)
+    hits = scene.cast(origins, directions)
+    # Step 3: z depth along the optical axis.
+    depth = np.where(hits.hit, hits.t, np.inf) * geometry.ray_z
+    # Step 4: noise growing with depth.
+    finite = np.where(hits.hit, depth, 0.0)
+    sigma = config.noise_a + config.noise_b * finite + config.noise_c * finite * finite
+    z = rng.standard_normal(depth.shape, dtype=np.float32)
+    noisy = depth + sigma * z
+    # Step 5: dropouts.
+    cos_inc = np.abs(np.einsum("ij,ij->i", hits.normal, directions))
+    rho = (
+        config.default_reflectivity
+        if reflectivity is None
+        else np.asarray(reflectivity(hits), np.float32)
+    )
+    signal = rho * cos_inc / np.maximum(finite, 1e-3) ** 2
+    keep = (
+        hits.hit
+        & (depth >= config.min_range)
+        & (depth <= config.max_range)
+        & (cos_inc >= math.cos(math.radians(config.max_incidence_deg)))
+        & (signal >= config.min_signal)
+        & (rng.random(depth.shape, dtype=np.float32) >= config.dropout_rate)
+    )
+    out = np.empty(config.height * config.width, np.float32)
+    out[geometry.pixel_index] = np.where(keep, np.maximum(noisy, 1e-3), 0.0)
+    return out.reshape(config.height, config.width)
