@@ -728,74 +728,63 @@ def albedo(
     Returns:
         ``(n, 3)`` float32 linear RGB albedo in [0, 1].
     """
-    material = np.asarray(material, np.int64)
-    return np.ascontiguousarray(_albedo(_MaterialArrays.of(materials), material, point, normal).T)
-
-
-def _albedo(
-    table: _MaterialArrays, material: np.ndarray, point: np.ndarray, normal: np.ndarray
-) -> np.ndarray:
-    """:func:`albedo` as planar ``(3, n)`` RGB."""
+    material = np.asarray(material, np.int64).reshape(-1)
+    point, normal = np.asarray(point, np.float32), np.asarray(normal, np.float32)
     n = len(material)
     if point.shape != (n, 3) or normal.shape != (n, 3):
         raise ValueError(
             f"albedo: need point and normal of shape ({n}, 3), got {point.shape} and {normal.shape}"
         )
-    out = np.empty((3, n), np.float32)
-    if n == 0:
-        return out
+    if n and (material.min() < 0 or material.max() >= len(materials)):
+        raise ValueError(
+            f"albedo: material indices must be in [0, {len(materials)}), got {material.min()}..{material.max()}"
+        )
+    planar = _albedo(
+        _MaterialArrays.of(materials),
+        material,
+        np.ascontiguousarray(point.T),
+        np.ascontiguousarray(normal.T),
+    )
+    return np.ascontiguousarray(planar.T)
+
+
+def _albedo(
+    table: _MaterialArrays, material: np.ndarray, p: np.ndarray, n: np.ndarray
+) -> np.ndarray:
+    """:func:`albedo` from planar ``(3, m)`` points ``p`` and normals ``n``, as planar
+    ``(3, m)`` RGB."""
+    m = len(material)
     # surface coordinates: floors/ceilings/tops use (x, y); walls (horizontal, z)
-    x, y, z = point[:, 0], point[:, 1], point[:, 2]
-    ax, ay = np.abs(normal[:, 0]), np.abs(normal[:, 1])
-    horizontal = np.abs(normal[:, 2]) > 0.5
-    u = np.where(horizontal | (ax <= ay), x, y)
-    v = np.where(horizontal, y, z)
+    horizontal = np.abs(n[2]) > 0.5
+    u = np.where(horizontal | (np.abs(n[0]) <= np.abs(n[1])), p[0], p[1])
+    v = np.where(horizontal, p[1], p[2])
+    z = p[2]
     fam = np.take(table.family, material).astype(np.int8)
     counts = np.bincount(fam, minlength=len(Family))
     present = np.flatnonzero(counts)
-    if len(present) == 1:
-        texel = _Texel(
-            u=u,
-            v=v,
-            z=z,
-            horizontal=horizontal,
-            base=np.take(table.base, material, axis=1),
-            accent=np.take(table.accent, material, axis=1),
-            scale=np.take(table.scale, material),
-            salt=material,
-            axis=np.take(table.axis, material),
-        )
-        out[:] = _TEXTURES[Family(int(present[0]))](texel)
-        return np.clip(out, 0.0, 1.0, out=out)
-    # sort the hits by family once; each family then works on a contiguous slice
-    order = np.argsort(fam, kind="stable")
-    m_s = np.take(material, order)
-    u_s, v_s, z_s, h_s = (
-        np.take(u, order),
-        np.take(v, order),
-        np.take(z, order),
-        np.take(horizontal, order),
-    )
-    base, accent = np.take(table.base, m_s, axis=1), np.take(table.accent, m_s, axis=1)
-    scale = np.take(table.scale, m_s)
+    order = None
+    if len(present) > 1:
+        # sort the hits by family once; each family then works on a contiguous slice
+        order = np.argsort(fam, kind="stable")
+        material = np.take(material, order)
+        u, v, z, horizontal = (np.take(a, order) for a in (u, v, z, horizontal))
+    base, accent = np.take(table.base, material, axis=1), np.take(table.accent, material, axis=1)
+    scale, axis = np.take(table.scale, material), np.take(table.axis, material)
+    out = np.empty((3, m), np.float32)
     ends = np.cumsum(counts)
-    sorted_out = np.empty((3, n), np.float32)
     for f in present:
         a, b = ends[f] - counts[f], ends[f]
         texel = _Texel(
-            u=u_s[a:b],
-            v=v_s[a:b],
-            z=z_s[a:b],
-            horizontal=h_s[a:b],
-            base=base[:, a:b],
-            accent=accent[:, a:b],
-            scale=scale[a:b],
-            salt=m_s[a:b],
-            axis=np.take(table.axis, m_s[a:b]),
-        )
-        sorted_out[:, a:b] = _TEXTURES[Family(int(f))](texel)
-    out[:, order] = sorted_out
-    return np.clip(out, 0.0, 1.0, out=out)
+            u=u[a:b], v=v[a:b], z=z[a:b], horizontal=horizontal[a:b], base=base[:, a:b],
+            accent=accent[:, a:b], scale=scale[a:b], salt=material[a:b], axis=axis[a:b],
+        )  # fmt: skip
+        out[:, a:b] = _TEXTURES[Family(int(f))](texel)
+    np.clip(out, 0.0, 1.0, out=out)
+    if order is None:
+        return out
+    inverse = np.empty_like(order)
+    inverse[order] = np.arange(m, dtype=order.dtype)
+    return np.take(out, inverse, axis=1)
 
 
 # --------------------------------------------------------------------------------------
@@ -1064,9 +1053,9 @@ def shade(
     point, normal = take(hits.point), take(hits.normal)
     mat = take(hits.material).astype(np.int64)
     sem = take(hits.semantic)
-    alb = _albedo(tab, mat, point, normal)  # (3, m)
-    p = np.ascontiguousarray(point.T)  # (3, m)
+    p = np.ascontiguousarray(point.T)  # (3, m) planar
     n = np.ascontiguousarray(normal.T)
+    alb = _albedo(tab, mat, p, n)  # (3, m)
 
     # 1. the map cell the surface faces: its region's ambient and two nearest lights
     rows, cols = c.shape

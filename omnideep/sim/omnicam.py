@@ -361,8 +361,9 @@ class _EffectMaps:
     """Per-camera constants of image formation (cached by :func:`_effect_maps`)."""
 
     vignette_rays: np.ndarray  # (N, 1) float32 vignetting gain of the annulus rays
-    reflection: np.ndarray  # (H*W, 3) float32 vignetted radiance of the camera's reflection
-    outside: np.ndarray  # (K,) int64 flat pixel indices beyond the mirror rim
+    blind_index: np.ndarray  # (B,) int64 flat indices of the blind-spot pixels
+    blind_bgr: np.ndarray  # (B, 3) float32 vignetted radiance of the camera's reflection (BGR)
+    inside: np.ndarray  # (H, W, 3) uint8, 255 inside the mirror rim, 0 beyond
 
 
 @functools.lru_cache(maxsize=16)
@@ -375,12 +376,14 @@ def _effect_maps(geometry: OmniGeometry, vignetting: float) -> _EffectMaps:
     body = np.select([rel < 0.35, rel < 0.5, rel < 1.0], [0.004, 0.07, 0.025], default=0.0).astype(
         np.float32
     )
-    reflection = (body * gain)[:, None] * np.array([1.0, 1.0, 1.08], np.float32)[None, :]
-    reflection[geometry.valid.ravel()] = 0.0
+    blind = np.flatnonzero((body > 0) & ~geometry.valid.ravel())
+    tint = np.array([1.08, 1.0, 1.0], np.float32)  # BGR: slightly bluish
+    inside = (r <= geometry.r_max + 0.5).reshape(geometry.shape)
     return _EffectMaps(
         vignette_rays=np.ascontiguousarray(gain[geometry.pixel_index][:, None]),
-        reflection=np.ascontiguousarray(reflection, dtype=np.float32),
-        outside=np.flatnonzero(r > geometry.r_max + 0.5),
+        blind_index=blind,
+        blind_bgr=np.ascontiguousarray((body * gain)[blind][:, None] * tint[None, :]),
+        inside=np.repeat(inside[:, :, None], 3, axis=2).astype(np.uint8) * 255,
     )
 
 
@@ -431,19 +434,19 @@ def apply_camera_effects(
     draws = rng.standard_normal(4)
     gain *= math.exp(effects.exposure_jitter * draws[0])
     channel_gain = (gain * np.exp(effects.white_balance_jitter * draws[1:])).astype(np.float32)
+    # The image is formed in OpenCV's BGR channel order (JPEG encodes BGR) and turned to RGB last.
+    bgr_gain = channel_gain[::-1][None, :]
     # Step 2: compose the vignetted optical image.
-    img = np.empty((h * w, 3), np.float32)
+    img = np.zeros((h * w, 3), np.float32)
     if effects.blind_spot:
-        np.multiply(maps.reflection, channel_gain[None, :], out=img)
-    else:
-        img.fill(0.0)
-    _scatter_rows(
-        img, geometry.pixel_index, radiance * (maps.vignette_rays * channel_gain[None, :])
-    )
+        _scatter_rows(img, maps.blind_index, maps.blind_bgr * bgr_gain)
+    _scatter_rows(img, geometry.pixel_index, radiance[:, ::-1] * (maps.vignette_rays * bgr_gain))
     img = img.reshape(h, w, 3)
     # Step 3: optical blur.
     if effects.blur_sigma_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), effects.blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
+        cv2.GaussianBlur(
+            img, (0, 0), effects.blur_sigma_px, dst=img, borderType=cv2.BORDER_REPLICATE
+        )
     np.maximum(img, 0.0, out=img)
     # Step 4: sensor noise, independent per pixel and channel: uniform draws with the std of
     # shot + read noise (as good as Gaussian ones once quantised to 8 bits, at a third the cost).
@@ -459,17 +462,15 @@ def apply_camera_effects(
     # Step 5: gamma and 8-bit quantisation (rounded, saturated); black beyond the rim.
     np.clip(img, 0.0, 1.0, out=img)
     cv2.pow(img, 1.0 / effects.gamma, img)
-    out = cv2.convertScaleAbs(img, alpha=255.0)
-    out.reshape(h * w, 3)[maps.outside] = 0
-    # Step 6: JPEG compression (OpenCV encodes BGR).
+    bgr = cv2.convertScaleAbs(img, alpha=255.0)
+    cv2.bitwise_and(bgr, maps.inside, dst=bgr)
+    # Step 6: JPEG compression.
     if effects.jpeg_quality > 0:
-        ok, buf = cv2.imencode(
-            ".jpg", out[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(effects.jpeg_quality)]
-        )
+        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(effects.jpeg_quality)])
         if not ok:
             raise RuntimeError("cv2.imencode failed to JPEG-encode the omni image")
-        out = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[:, :, ::-1])
-    return out
+        bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
 @dataclass

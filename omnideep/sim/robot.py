@@ -15,14 +15,12 @@ import math
 import types
 import typing
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
 __all__ = [
     "PIONEER_RADIUS",
-    "RobotConfig",
     "FreeSpace",
     "wrap_angle",
     "unicycle_step",
@@ -59,6 +57,11 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
                 errors.append(str(e))
         raise TypeError(f"{where}: {value!r} matches none of {tp} ({'; '.join(errors)})")
     if tp is Any:
+        return value
+    if origin is typing.Literal:
+        allowed = typing.get_args(tp)
+        if value not in allowed:
+            raise ValueError(f"{where}: must be one of {list(allowed)}, got {value!r}")
         return value
     if dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
@@ -168,31 +171,6 @@ def config_to_dict(config: Any) -> dict[str, Any]:
 # --------------------------------------------------------------------------------------
 # the robot
 # --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class RobotConfig:
-    """The mobile base.
-
-    Attributes:
-        radius: footprint radius for collision checks, metres (Pioneer 3DX: 0.26).
-        max_speed: largest forward speed, m/s.
-        max_turn_rate: largest turn rate, rad/s.
-    """
-
-    radius: float = PIONEER_RADIUS
-    max_speed: float = 0.75
-    max_turn_rate: float = 1.5
-
-    def __post_init__(self) -> None:
-        if self.radius <= 0 or self.max_speed <= 0 or self.max_turn_rate <= 0:
-            raise ValueError(
-                f"RobotConfig: radius, max_speed and max_turn_rate must be > 0, got {self}"
-            )
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, source: str = "robot") -> RobotConfig:
-        return config_from_dict(cls, data, source=source)
 
 
 class FreeSpace(Protocol):

@@ -39,7 +39,7 @@ from omnideep.sim.rangecam import (
     material_reflectivity,
     render_range_camera,
 )
-from omnideep.sim.robot import PIONEER_RADIUS, config_from_dict, config_to_dict
+from omnideep.sim.robot import config_from_dict, config_to_dict
 from omnideep.sim.scene import Scene
 from omnideep.sim.sonar import SonarConfig, render_sonar
 from omnideep.sim.trajectory import Trajectory, TrajectoryConfig, generate_trajectory
@@ -79,7 +79,6 @@ class RigConfig:
         laser: the 2D laser.
         sonar: the sonar ring.
         odometry: odometry noise.
-        robot_radius: footprint radius, metres.
     """
 
     omni_camera: dict[str, Any] = field(default_factory=_default_camera_dict)
@@ -89,12 +88,11 @@ class RigConfig:
     laser: LaserConfig = field(default_factory=LaserConfig)
     sonar: SonarConfig = field(default_factory=SonarConfig)
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
-    robot_radius: float = PIONEER_RADIUS
 
     def __post_init__(self) -> None:
-        if self.camera_height <= 0 or self.robot_radius <= 0:
+        if self.camera_height <= 0:
             raise ValueError(
-                f"RigConfig: camera_height and robot_radius must be > 0, got {self.camera_height}, {self.robot_radius}"
+                f"RigConfig.camera_height must be > 0 metres, got {self.camera_height}"
             )
         _ = self.camera  # validates the camera dict early
 

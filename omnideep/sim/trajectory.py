@@ -537,8 +537,11 @@ def generate_trajectory(
     if config.kind == "rotation":
         start = random_free_poses(world, 1, rng, radius=config.robot_radius)[0]
         turn = rotate_in_place(start, config.rotation_rate, config.frame_rate_hz)
-        reps = math.ceil(config.num_frames / len(turn))
-        poses = np.tile(turn, (reps, 1))[: config.num_frames]
+        if config.num_frames > len(turn):  # further turns: repeat without doubling the seam
+            turn = np.concatenate(
+                [turn, np.tile(turn[1:], (math.ceil(config.num_frames / (len(turn) - 1)), 1))]
+            )
+        poses = turn[: config.num_frames]
         rotating = np.ones(len(poses), bool)
     else:
         poses = random_free_poses(world, config.num_frames, rng, radius=config.robot_radius)

@@ -10,7 +10,6 @@ import pytest
 
 from omnideep.sim.robot import (
     PIONEER_RADIUS,
-    RobotConfig,
     config_from_dict,
     config_to_dict,
     pose_between,
@@ -103,11 +102,3 @@ def test_config_from_dict_types_nesting_and_errors():
         config_from_dict(_Outer, {"n": 1.5}, source="cfg")
     with pytest.raises(ValueError, match=r"cfg\.inner\.b: expected 2 values"):
         config_from_dict(_Outer, {"inner": {"b": [1, 2, 3]}}, source="cfg")
-
-
-def test_robot_config_rejects_unknown_and_bad_values():
-    assert RobotConfig.from_dict({}).radius == PIONEER_RADIUS
-    with pytest.raises(ValueError, match="wheels"):
-        RobotConfig.from_dict({"wheels": 2})
-    with pytest.raises(ValueError, match="radius"):
-        RobotConfig(radius=-1.0)

@@ -126,3 +126,8 @@ def test_config_errors():
     with pytest.raises(ValueError, match="speed"):
         TrajectoryConfig.from_dict({"speed": 1.0})
     assert TrajectoryConfig.from_dict({"speed_range": [0.2, 0.3]}).speed_range == (0.2, 0.3)
+    assert TrajectoryConfig.from_dict({"kind": "rotation"}).kind == "rotation"
+    with pytest.raises(
+        ValueError, match=r"trajectory\.kind: must be one of \['tour', 'rotation', 'random'\]"
+    ):
+        TrajectoryConfig.from_dict({"kind": "walk"})
