@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 import yaml
 
+from omnideep.config import config_from_dict, config_to_dict
 from omnideep.sim.appearance import STYLES
 from omnideep.sim.building import BuildingConfig
-from omnideep.sim.robot import config_from_dict, config_to_dict
 from omnideep.sim.simulator import RigConfig, TrajectoryConfig
 
 __all__ = [

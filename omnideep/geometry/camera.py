@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import MISSING, asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
@@ -118,32 +118,6 @@ def dataclass_to_dict(obj: Any, model: str) -> dict[str, Any]:
     return d
 
 
-def dataclass_from_dict(cls: type, data: dict[str, Any], *, source: str) -> Any:
-    """Build ``cls`` from ``data``; an unknown, missing or non-finite field raises a ``ValueError``."""
-    known = {f.name for f in fields(cls)}
-    extra = set(data) - known - {"model"}
-    if extra:
-        raise ValueError(f"{source}: unknown field(s) {sorted(extra)} for camera model {cls.__name__}")
-    missing = [
-        f.name
-        for f in fields(cls)
-        if f.name not in data and f.default is MISSING and f.default_factory is MISSING
-    ]
-    if missing:
-        raise ValueError(f"{source}: missing field(s) {missing} for camera model {cls.__name__}")
-    kwargs: dict[str, Any] = {}
-    for name in known & set(data):
-        v = data[name]
-        if v is None:
-            continue
-        values = v if isinstance(v, list) else [v]
-        for x in values:
-            if isinstance(x, float) and not math.isfinite(x):
-                raise ValueError(f"{source}: field {name!r} is not finite ({v})")
-        kwargs[name] = tuple(float(x) for x in v) if isinstance(v, list) else v
-    return cls(**kwargs)
-
-
 def camera_from_dict(data: dict[str, Any], *, source: str = "camera") -> CameraModel:
     """Build a camera model from its JSON dict, dispatching on the ``model`` field.
 
@@ -161,7 +135,11 @@ def camera_from_dict(data: dict[str, Any], *, source: str = "camera") -> CameraM
     kind = data.get("model")
     if kind not in kinds:
         raise ValueError(f"{source}: field 'model' must be one of {sorted(kinds)}, got {kind!r}")
-    return dataclass_from_dict(kinds[kind], data, source=source)
+    from omnideep.config import config_from_dict
+
+    # None stands for infinity in JSON (see dataclass_to_dict): let the field's default apply.
+    fields_ = {k: v for k, v in data.items() if k != "model" and v is not None}
+    return config_from_dict(kinds[kind], fields_, source=source)
 
 
 def load_camera(path: str | Path) -> CameraModel:

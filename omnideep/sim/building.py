@@ -184,13 +184,13 @@ class BuildingConfig:
         cls, data: Mapping[str, Any], *, source: str = "building config"
     ) -> BuildingConfig:
         """Build from a (YAML/JSON) mapping; an unknown key raises a ``ValueError`` naming it."""
-        from omnideep.sim.robot import config_from_dict
+        from omnideep.config import config_from_dict
 
         return config_from_dict(cls, data, source=source)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON/YAML-ready dict that :meth:`from_dict` reads back."""
-        from omnideep.sim.robot import config_to_dict
+        from omnideep.config import config_to_dict
 
         return config_to_dict(self)
 

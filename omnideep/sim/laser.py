@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from omnideep.config import config_from_dict
 from omnideep.sim.omnicam import rays_to_world
-from omnideep.sim.robot import config_from_dict
 from omnideep.sim.scene import Scene
 
 __all__ = ["LaserConfig", "laser_azimuths", "render_laser"]

@@ -24,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from omnideep.sim.robot import config_from_dict, wrap_angle
+from omnideep.config import config_from_dict
+from omnideep.sim.robot import wrap_angle
 
 __all__ = ["OdometryConfig", "decompose_motion", "sample_motion_model_odometry", "Odometry"]
 

@@ -36,10 +36,10 @@ import numpy as np
 import torch
 
 from omnideep.classes import IGNORE, SEMANTIC
+from omnideep.config import config_from_dict
 from omnideep.geometry.camera import CameraModel, pixel_grid
 from omnideep.geometry.catadioptric import UnifiedCamera
 from omnideep.geometry.frames import omni_camera_to_robot
-from omnideep.sim.robot import config_from_dict
 from omnideep.sim.scene import Hits, Scene
 
 __all__ = [

@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from omnideep.config import config_from_dict
 from omnideep.sim.omnicam import rays_to_world, tile_order
-from omnideep.sim.robot import config_from_dict
 from omnideep.sim.scene import Hits, Scene
 
 __all__ = [

@@ -21,6 +21,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from omnideep.config import config_from_dict, config_to_dict
 from omnideep.frame import Frame
 from omnideep.geometry.camera import CameraModel, camera_from_dict
 from omnideep.sim.laser import LaserConfig, render_laser
@@ -39,7 +40,6 @@ from omnideep.sim.rangecam import (
     material_reflectivity,
     render_range_camera,
 )
-from omnideep.sim.robot import config_from_dict, config_to_dict
 from omnideep.sim.scene import Scene
 from omnideep.sim.sonar import SonarConfig, render_sonar
 from omnideep.sim.trajectory import Trajectory, TrajectoryConfig, generate_trajectory

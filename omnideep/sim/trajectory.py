@@ -31,9 +31,9 @@ import cv2
 import numpy as np
 from skimage.graph import MCP_Geometric
 
+from omnideep.config import config_from_dict
 from omnideep.sim.robot import (
     PIONEER_RADIUS,
-    config_from_dict,
     poses_free,
     unicycle_step,
     wrap_angle,

@@ -21,12 +21,6 @@ def test_every_split_config_loads_with_its_own_name(configs):
         assert config.to_dict()["name"] == name
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=TypeError,
-    reason="omnideep.sim.robot.config_from_dict cannot read typing.Literal fields (trajectory.kind); "
-    "remove this marker once it can",
-)
 def test_a_config_round_trips_through_its_dict(configs):
     """The manifest stores ``config.to_dict()``: it must read back to the same config."""
     for config in configs.values():

@@ -1,17 +1,14 @@
-"""Unicycle kinematics, pose arithmetic, collision checks and the typed config loader."""
+"""Unicycle kinematics, pose arithmetic and collision checks."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 from omnideep.sim.robot import (
     PIONEER_RADIUS,
-    config_from_dict,
-    config_to_dict,
     pose_between,
     pose_compose,
     poses_free,
@@ -76,29 +73,3 @@ def test_poses_free_uses_the_footprint_radius(grid_world):
     assert not poses_free(grid_world, np.array([[0.3, 1.0]]), 0.35)[0]
     with pytest.raises(ValueError, match=r"\(N, 3\)"):
         poses_free(grid_world, np.zeros(3))
-
-
-@dataclass(frozen=True)
-class _Inner:
-    a: float = 1.0
-    b: tuple[float, float] = (0.0, 1.0)
-
-
-@dataclass(frozen=True)
-class _Outer:
-    inner: _Inner = _Inner()
-    n: int = 3
-    name: str = "x"
-
-
-def test_config_from_dict_types_nesting_and_errors():
-    cfg = config_from_dict(_Outer, {"inner": {"a": 2, "b": [1, 2]}, "n": 5})
-    assert cfg == _Outer(_Inner(2.0, (1.0, 2.0)), 5, "x")
-    assert isinstance(cfg.inner.a, float)
-    assert config_from_dict(_Outer, config_to_dict(cfg)) == cfg
-    with pytest.raises(ValueError, match=r"cfg\.inner: unknown field\(s\) \['c'\]"):
-        config_from_dict(_Outer, {"inner": {"c": 1}}, source="cfg")
-    with pytest.raises(TypeError, match=r"cfg\.n: expected an int"):
-        config_from_dict(_Outer, {"n": 1.5}, source="cfg")
-    with pytest.raises(ValueError, match=r"cfg\.inner\.b: expected 2 values"):
-        config_from_dict(_Outer, {"inner": {"b": [1, 2, 3]}}, source="cfg")
