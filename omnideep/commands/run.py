@@ -21,8 +21,8 @@ import time
 from pathlib import Path
 
 #: The embedded default: one building of the default generator (all four place
-#: categories), the default rig, 48 frames in two sequences.
-DEFAULT_FRAMES = 48
+#: categories), the default rig, one COLD-like tour of 160 frames (32 s at 5 Hz).
+DEFAULT_FRAMES = 160
 DEFAULT_STYLE = "office"
 
 
@@ -36,9 +36,9 @@ def default_config(*, seed: int, frames: int):
         seed=seed,
         frames=frames,
         num_buildings=1,
-        shard_size=16,
+        shard_size=32,
         styles=(DEFAULT_STYLE,),
-        trajectory=TrajectoryConfig(num_frames=max(1, frames // 2)),
+        trajectory=TrajectoryConfig(num_frames=frames),
     )
 
 

@@ -39,7 +39,7 @@ import math
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -817,14 +817,12 @@ class ViewResult:
     translation_m: tuple[float, float, float]
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "image": self.image,
-            "rms_px": self.rms_px,
-            "points": self.points,
-            "outlier": self.outlier,
-            "rotation_vector": list(self.rotation_vector),
-            "translation_m": list(self.translation_m),
-        }
+        return _plain(self)
+
+
+def _plain(record: Any) -> dict[str, Any]:
+    """A flat record dataclass as a JSON-ready dict (tuples become lists)."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(record).items()}
 
 
 @dataclass(frozen=True)
@@ -847,14 +845,7 @@ class Exclusion:
     translation_m: tuple[float, float, float]
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "image": self.image,
-            "reason": self.reason,
-            "rms_px": self.rms_px,
-            "points": self.points,
-            "rotation_vector": list(self.rotation_vector),
-            "translation_m": list(self.translation_m),
-        }
+        return _plain(self)
 
 
 @dataclass(frozen=True)
