@@ -26,6 +26,7 @@ palette colour (tests/sim/test_appearance.py checks both).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -502,7 +503,7 @@ def _hash(i: np.ndarray, j: np.ndarray, salt: int = 0) -> np.ndarray:
     (a periodic white-noise table, period 1024 cells)."""
     ii = (i.astype(np.int32) + salt * 131) & _LUT_MASK
     jj = (j.astype(np.int32) + salt * 71) & _LUT_MASK
-    return _WHITE[(jj << _LUT_BITS) | ii]
+    return np.take(_WHITE, (jj << _LUT_BITS) | ii)
 
 
 def _value_noise(u: np.ndarray, v: np.ndarray, salt: int = 0) -> np.ndarray:
@@ -510,26 +511,50 @@ def _value_noise(u: np.ndarray, v: np.ndarray, salt: int = 0) -> np.ndarray:
     baked into a table, sampled at 1/16 of a feature)."""
     ii = ((u * _SMOOTH_TEXELS).astype(np.int32) + salt * 131) & _LUT_MASK
     jj = ((v * _SMOOTH_TEXELS).astype(np.int32) + salt * 71) & _LUT_MASK
-    return _SMOOTH[(jj << _LUT_BITS) | ii]
+    return np.take(_SMOOTH, (jj << _LUT_BITS) | ii)
 
 
 def _mix(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     return a + (b - a) * w
 
 
-@dataclass
 class _Texel:
-    """What a texture function sees for its hits (all arrays with ``n`` rows)."""
+    """What a texture function sees for its hits (all arrays with ``n`` rows).
 
-    u: np.ndarray  # (n,) metres along the surface (x or y)
-    v: np.ndarray  # (n,) metres along the surface (y on floors, z on walls)
-    z: np.ndarray  # (n,) height of the hit point, metres
-    horizontal: np.ndarray  # (n,) bool, floor/ceiling/table tops
-    base: np.ndarray  # (3, n) planar RGB
-    accent: np.ndarray  # (3, n)
-    scale: np.ndarray  # (n,)
-    salt: np.ndarray  # (n,) int, material index (decorrelates materials)
-    axis: np.ndarray  # (n,) int, the material's orientation (planks along u or v on floors)
+    ``u`` (metres along the surface: x or y), ``v`` (y on floors, z on walls), ``z`` (height of
+    the hit point, metres), ``horizontal`` (bool: floor/ceiling/table tops) and ``salt`` (int:
+    the material index, which decorrelates materials) are given; the material's ``base`` and
+    ``accent`` colours (``(3, n)`` planar RGB), ``scale`` and ``axis`` (0/1: the orientation of
+    planks on floors) are gathered on first use (most families read few of them).
+    """
+
+    def __init__(
+        self,
+        table: _MaterialArrays,
+        salt: np.ndarray,
+        u: np.ndarray,
+        v: np.ndarray,
+        z: np.ndarray,
+        horizontal: np.ndarray,
+    ) -> None:
+        self.table, self.salt = table, salt
+        self.u, self.v, self.z, self.horizontal = u, v, z, horizontal
+
+    @functools.cached_property
+    def base(self) -> np.ndarray:
+        return np.take(self.table.base, self.salt, axis=1)
+
+    @functools.cached_property
+    def accent(self) -> np.ndarray:
+        return np.take(self.table.accent, self.salt, axis=1)
+
+    @functools.cached_property
+    def scale(self) -> np.ndarray:
+        return np.take(self.table.scale, self.salt)
+
+    @functools.cached_property
+    def axis(self) -> np.ndarray:
+        return np.take(self.table.axis, self.salt)
 
 
 def _tex_plain(t: _Texel) -> np.ndarray:
@@ -687,7 +712,7 @@ _TEXTURES: dict[Family, Callable[[_Texel], np.ndarray]] = {
 class _MaterialArrays:
     """A material table as arrays, for per-hit gathers."""
 
-    family: np.ndarray  # (M,) int
+    family: np.ndarray  # (M,) int8
     base: np.ndarray  # (3, M) float32, planar
     accent: np.ndarray  # (3, M)
     scale: np.ndarray  # (M,)
@@ -699,7 +724,7 @@ class _MaterialArrays:
     @classmethod
     def of(cls, materials: list[Material]) -> _MaterialArrays:
         return cls(
-            family=np.array([m.family for m in materials], np.int64).reshape(-1),
+            family=np.array([m.family for m in materials], np.int8).reshape(-1),
             base=np.ascontiguousarray(
                 np.array([m.base for m in materials], np.float32).reshape(-1, 3).T
             ),
@@ -759,29 +784,26 @@ def _albedo(
     u = np.where(horizontal | (np.abs(n[0]) <= np.abs(n[1])), p[0], p[1])
     v = np.where(horizontal, p[1], p[2])
     z = p[2]
-    fam = np.take(table.family, material).astype(np.int8)
-    counts = np.bincount(fam, minlength=len(Family))
-    present = np.flatnonzero(counts)
-    order = None
-    if len(present) > 1:
-        # sort the hits by family once; each family then works on a contiguous slice
-        order = np.argsort(fam, kind="stable")
-        material = np.take(material, order)
-        u, v, z, horizontal = (np.take(a, order) for a in (u, v, z, horizontal))
-    base, accent = np.take(table.base, material, axis=1), np.take(table.accent, material, axis=1)
-    scale, axis = np.take(table.scale, material), np.take(table.axis, material)
+    fam = np.take(table.family, material)
     out = np.empty((3, m), np.float32)
-    ends = np.cumsum(counts)
-    for f in present:
-        a, b = ends[f] - counts[f], ends[f]
-        texel = _Texel(
-            u=u[a:b], v=v[a:b], z=z[a:b], horizontal=horizontal[a:b], base=base[:, a:b],
-            accent=accent[:, a:b], scale=scale[a:b], salt=material[a:b], axis=axis[a:b],
-        )  # fmt: skip
-        out[:, a:b] = _TEXTURES[Family(int(f))](texel)
-    np.clip(out, 0.0, 1.0, out=out)
-    if order is None:
+    if m == 0:
         return out
+    lo, hi = int(fam.min()), int(fam.max())
+    if lo == hi:
+        out[:] = _TEXTURES[Family(lo)](_Texel(table, material, u, v, z, horizontal))
+        np.clip(out, 0.0, 1.0, out=out)
+        return out
+    # sort the hits by family once; each family then works on a contiguous slice
+    order = np.argsort(fam, kind="stable")
+    ends = np.searchsorted(np.take(fam, order), np.arange(lo, hi + 2))
+    material = np.take(material, order)
+    u, v, z, horizontal = (np.take(x, order) for x in (u, v, z, horizontal))
+    for f in range(lo, hi + 1):
+        a, b = ends[f - lo], ends[f - lo + 1]
+        if a < b:
+            texel = _Texel(table, material[a:b], u[a:b], v[a:b], z[a:b], horizontal[a:b])
+            out[:, a:b] = _TEXTURES[Family(f)](texel)
+    np.clip(out, 0.0, 1.0, out=out)
     inverse = np.empty_like(order)
     inverse[order] = np.arange(m, dtype=order.dtype)
     return np.take(out, inverse, axis=1)
@@ -814,26 +836,49 @@ class _ShadingCache:
 
     Visibility of each cell's two nearest lights is baked into ``visibility``: first a volume
     over the points within :data:`_VOLUME_BAND` cells of walls and furniture sides, in levels
-    of :data:`_VOLUME_DZ` (``volume_index`` maps a cell to its row, -1: not baked, so a hit
-    there casts a shadow ray), then the floor (soft, blurred), one value per cell.
+    of :data:`_VOLUME_DZ` (the ``row`` of a cell's record, -1: not baked, so a hit there casts
+    a shadow ray), then the floor (soft, blurred), one value per cell.
     """
 
     table: _MaterialArrays
-    light_x: np.ndarray  # (L,) float32 light positions, metres
-    light_y: np.ndarray
-    light_z: np.ndarray
-    light_int: np.ndarray  # (L,) float32
-    near: np.ndarray  # (2, cells) int32: the two nearest lights of each cell
-    ambient: np.ndarray  # (cells,) float32
-    bounce: np.ndarray  # (cells,) float32 share of the lights' fall-off bounced back (0 if unlit)
+    lights: np.ndarray  # (L, 4) float32 rows: position (metres) and intensity
+    # (cells,) :data:`_CELL` records: the two nearest lights, the cell's row in the volume
+    # (-1: not baked, so a hit there casts a shadow ray), its ambient and the share of the
+    # lights' fall-off the floor bounces back (0 if unlit); one gather per hit reads them all
+    cells: np.ndarray
     wall: np.ndarray  # (3,) float32 mean wall albedo (what a glossy floor mirrors)
-    visibility: np.ndarray  # (2, baked cells * levels + cells) float32: the volume, then the floor
-    volume_index: np.ndarray  # (cells,) int32
+    # (baked cells * levels + cells, 4) float32: the volume, then the floor; row e holds the
+    # visibility of both lights at e and at the level above (the floor: e again), so one
+    # gather gives what the interpolation in height needs
+    visibility: np.ndarray
     floor_offset: int  # where the floor map starts in ``visibility``
     levels: int
     origin: tuple[float, float]
     resolution: float
     shape: tuple[int, int]
+    single_light: bool  # one light in the building: both "nearest lights" are the same one
+
+
+#: A map cell's shading record (:attr:`_ShadingCache.cells`).
+_CELL = np.dtype(
+    [
+        ("near0", np.int16),
+        ("near1", np.int16),
+        ("row", np.int32),
+        ("ambient", np.float32),
+        ("bounce", np.float32),
+    ]
+)
+
+
+def _pack_visibility(volume: np.ndarray, floor: np.ndarray, levels: int) -> np.ndarray:
+    """The ``visibility`` table of :class:`_ShadingCache` from the volume ``(2, n * levels)``
+    and the floor ``(2, cells)``."""
+    above = np.concatenate([volume[:, 1:], volume[:, -1:]], axis=1)  # the level above
+    top = np.arange(levels - 1, volume.shape[1], levels)
+    above[:, top] = volume[:, top]  # the top level has none (never read: levels are clipped)
+    rows = np.concatenate([np.concatenate([volume, above]), np.concatenate([floor, floor])], 1)
+    return np.ascontiguousarray(rows.T.astype(np.float32))
 
 
 def _nearest_lights(
@@ -970,25 +1015,27 @@ def _shading_cache(building: Building) -> _ShadingCache:
     cell_region = rmap.ravel().astype(np.int64)  # -1 picks the trailing "outside" entry
     levels = max(1, int(math.ceil(building.ceiling_height / _VOLUME_DZ)))
     volume_index, volume = _bake_volume(building, light_pos, near, levels)
+    if len(lights) > np.iinfo(np.int16).max:
+        raise ValueError(f"shade supports at most 32767 lights per building, got {len(lights)}")
+    cells = np.empty(rows * cols, _CELL)
+    cells["near0"], cells["near1"] = near.reshape(2, -1)
+    cells["row"] = volume_index
+    cells["ambient"] = region_ambient[cell_region]
+    cells["bounce"] = np.append(np.where(lit, _BOUNCE, 0.0), 0.0).astype(np.float32)[cell_region]
     cache = _ShadingCache(
         table=_MaterialArrays.of(building.materials),
-        light_x=np.ascontiguousarray(light_pos[:, 0]),
-        light_y=np.ascontiguousarray(light_pos[:, 1]),
-        light_z=np.ascontiguousarray(light_pos[:, 2]),
-        light_int=np.ascontiguousarray(lights[:, 3]),
-        near=near.reshape(2, -1),
-        ambient=region_ambient[cell_region],
-        bounce=np.append(np.where(lit, _BOUNCE, 0.0), 0.0).astype(np.float32)[cell_region],
+        lights=np.ascontiguousarray(lights, np.float32),
+        cells=cells,
         wall=wall,
-        visibility=np.ascontiguousarray(
-            np.concatenate([volume, _bake_floor(building, light_pos, near).reshape(2, -1)], 1)
+        visibility=_pack_visibility(
+            volume, _bake_floor(building, light_pos, near).reshape(2, -1), levels
         ),
-        volume_index=volume_index,
         floor_offset=volume.shape[1],
         levels=levels,
         origin=origin,
         resolution=res,
         shape=(rows, cols),
+        single_light=len(light_pos) == 1,
     )
     building._cache["shading"] = cache
     return cache
@@ -996,17 +1043,33 @@ def _shading_cache(building: Building) -> _ShadingCache:
 
 def _light(c: _ShadingCache, k: np.ndarray, p: np.ndarray, n: np.ndarray):
     """Unshadowed irradiance of light ``k`` per hit (``p``, ``n``: (3, m) component rows):
-    (contribution (m,), unit direction (3, m), distance (m,), fall-off alone (m,))."""
-    d = np.stack(
-        [np.take(c.light_x, k) - p[0], np.take(c.light_y, k) - p[1], np.take(c.light_z, k) - p[2]]
-    )
-    dist2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] + np.float32(1e-8)
-    inv = 1.0 / np.sqrt(dist2)
-    d *= inv
-    ndl = np.maximum(n[0] * d[0] + n[1] * d[1] + n[2] * d[2], 0.0)
-    lobe = 0.25 + 0.75 * np.maximum(d[2], 0.0)  # panels emit downwards
-    fall = np.take(c.light_int, k) / (1.0 + dist2 * np.float32(1.0 / _FALLOFF**2))
-    return fall * ndl * lobe, d, dist2 * inv, fall
+    (contribution (m,), offset to the light (3, m) and its inverse length (m,), fall-off
+    alone (m,))."""
+    light = np.take(c.lights, k, axis=0)  # (m, 4)
+    d = np.empty_like(p)
+    for axis in range(3):
+        np.subtract(light[:, axis], p[axis], out=d[axis])
+    dist2 = d[0] * d[0]
+    dist2 += d[1] * d[1]
+    dist2 += d[2] * d[2]
+    dist2 += np.float32(1e-8)
+    inv = np.sqrt(dist2)
+    np.divide(np.float32(1.0), inv, out=inv)
+    ndl = n[0] * d[0]
+    ndl += n[1] * d[1]
+    ndl += n[2] * d[2]
+    ndl *= inv
+    np.maximum(ndl, np.float32(0.0), out=ndl)
+    lobe = d[2] * inv  # panels emit downwards
+    np.maximum(lobe, np.float32(0.0), out=lobe)
+    lobe *= np.float32(0.75)
+    lobe += np.float32(0.25)
+    dist2 *= np.float32(1.0 / _FALLOFF**2)
+    dist2 += np.float32(1.0)
+    fall = np.divide(light[:, 3], dist2, out=dist2)
+    ndl *= fall
+    ndl *= lobe
+    return ndl, d, inv, fall
 
 
 def shade(
@@ -1022,7 +1085,8 @@ def shade(
     default building); later calls cost a few ms per 50k rays on one core.
 
     Args:
-        building: the world the rays were cast in (its :meth:`Building.scene`).
+        building: the world the rays were cast in (shadow rays go to its
+            :meth:`Building.current_scene`, the scene and thread setting last asked for).
         hits: :meth:`Scene.cast` of ``origins, directions``.
         origins: ``(N, 3)`` ray origins, metres.
         directions: ``(N, 3)`` unit ray directions.
@@ -1030,8 +1094,8 @@ def shade(
             tops, seats, shelves) casts its one shadow ray to (soft shadow edges).
 
     Returns:
-        ``(N, 3)`` float32 linear RGB radiance, roughly in [0, 1] (highlights and lit panels
-        exceed 1); misses are black.
+        ``(N, 3)`` float32 linear RGB radiance (a view of planar ``(3, N)`` rows), roughly in
+        [0, 1] (highlights and lit panels exceed 1); misses are black.
     """
     n_rays = len(hits.t)
     if np.shape(origins) != (n_rays, 3) or np.shape(directions) != (n_rays, 3):
@@ -1048,96 +1112,141 @@ def shade(
     def take(a: np.ndarray) -> np.ndarray:
         return a if every else np.take(a, idx, axis=0)
 
+    def planar(a: np.ndarray) -> np.ndarray:  # (N, 3) -> (3, m) contiguous rows
+        rows = np.ascontiguousarray(np.asarray(a, np.float32).T)  # free for Scene.cast's hits
+        return rows if every else np.take(rows, idx, axis=1)
+
     c = _shading_cache(building)
     tab = c.table
-    point, normal = take(hits.point), take(hits.normal)
-    mat = take(hits.material).astype(np.int64)
+    p, n = planar(hits.point), planar(hits.normal)  # (3, m)
+    mat = take(hits.material).astype(np.intp)
     sem = take(hits.semantic)
-    p = np.ascontiguousarray(point.T)  # (3, m) planar
-    n = np.ascontiguousarray(normal.T)
     alb = _albedo(tab, mat, p, n)  # (3, m)
 
     # 1. the map cell the surface faces: its region's ambient and two nearest lights
     rows, cols = c.shape
     inv_res = np.float32(1.0 / c.resolution)
-    ci = ((p[0] + _NUDGE * n[0] - c.origin[0]) * inv_res).astype(np.int32)
-    cj = ((p[1] + _NUDGE * n[1] - c.origin[1]) * inv_res).astype(np.int32)
-    np.clip(ci, 0, cols - 1, out=ci)
-    np.clip(cj, 0, rows - 1, out=cj)
-    cell = cj * cols + ci
-    k0, k1 = np.take(c.near[0], cell), np.take(c.near[1], cell)
-    c0, l0, d0, f0 = _light(c, k0, p, n)
-    c1, l1, d1, f1 = _light(c, k1, p, n)
-    c1 = np.where(k1 == k0, np.float32(0.0), c1)
+    nudge = np.float32(_NUDGE)
+    cell = np.empty(len(mat), np.intp)
+    for axis, size, start in ((1, rows, c.origin[1]), (0, cols, c.origin[0])):
+        x = n[axis] * nudge
+        x += p[axis]
+        x -= np.float32(start)
+        x *= inv_res
+        i = x.astype(np.intp)
+        np.clip(i, 0, size - 1, out=i)
+        if axis == 1:
+            np.multiply(i, cols, out=cell)
+        else:
+            cell += i
+    record = np.take(c.cells, cell)
+    k0, k1 = record["near0"], record["near1"]
+    c0, l0, i0, f0 = _light(c, k0, p, n)
+    c1, l1, i1, f1 = _light(c, k1, p, n)
+    if c.single_light:
+        c1[:] = 0.0
 
     # 2. shadows: baked on the floor and along walls and furniture sides; elsewhere (table
     #    tops, seats, shelves, the wall behind a desk) one shadow ray
     floor = sem == SEMANTIC.index("floor")
     ceiling = sem == SEMANTIC.index("ceiling")
-    row = np.take(c.volume_index, cell)
-    in_volume = (row >= 0) & ~floor
-    zl = np.clip(p[2] * np.float32(1.0 / _VOLUME_DZ) - 0.5, 0.0, c.levels - 1.001)
-    level = zl.astype(np.int32)
+    row = record["row"].astype(np.intp)
+    in_volume = row >= 0
+    in_volume &= ~floor
+    zl = p[2] * np.float32(1.0 / _VOLUME_DZ)
+    zl -= np.float32(0.5)
+    np.clip(zl, np.float32(0.0), np.float32(c.levels - 1.001), out=zl)
+    level = zl.astype(np.intp)
     # one table holds the volume then the floor map: index the floor past the volume
-    at = np.where(floor, c.floor_offset + cell, np.maximum(row, 0) * c.levels + level)
-    step = in_volume.astype(np.int32)  # the next level up, for linear interpolation in height
-    frac = np.where(in_volume, zl - level, np.float32(0.0))
+    np.maximum(row, 0, out=row)
+    at = row * c.levels
+    at += level
+    floor_at = cell + c.floor_offset
+    np.copyto(at, floor_at, where=floor)
+    zl -= level  # the fraction of the way to the level above, for linear interpolation
+    frac = np.where(in_volume, zl, np.float32(0.0))
     baked = floor | in_volume
+    vis = np.take(c.visibility, at, axis=0)  # (m, 4): both lights at the level and above
 
     def visibility(k: int) -> np.ndarray:
-        v = np.take(c.visibility[k], at)
-        v += (np.take(c.visibility[k], at + step) - v) * frac
-        return np.where(baked, v, np.float32(1.0))
+        v = vis[:, k] + (vis[:, 2 + k] - vis[:, k]) * frac
+        v[~baked] = 1.0
+        return v
 
     v0, v1 = visibility(0), visibility(1)
     total = c0 + c1
-    need = np.flatnonzero(~floor & ~in_volume & ~ceiling & (total > 1e-4))
+    need_mask = total > np.float32(1e-4)
+    need_mask &= ~baked
+    need_mask &= ~ceiling
+    need = np.flatnonzero(need_mask)
     if need.size:
         # one ray towards a random point of the dominant light's panel (soft shadow edges);
         # its visibility stands for both lights
         k = np.where(c1[need] > c0[need], k1[need], k0[need])
         jitter = rng.uniform(-_PANEL_HALF, _PANEL_HALF, (2, need.size)).astype(np.float32)
-        target = np.stack(
-            [
-                np.take(c.light_x, k) + jitter[0],
-                np.take(c.light_y, k) + jitter[1],
-                np.take(c.light_z, k),
-            ]
-        )
-        start = p[:, need] + np.float32(2e-3) * n[:, need]
-        seg = target - start
-        dist = np.sqrt(seg[0] * seg[0] + seg[1] * seg[1] + seg[2] * seg[2]) + np.float32(1e-6)
-        visible = (~building.current_scene().occluded(start.T, (seg / dist).T, dist)).astype(
-            np.float32
-        )
+        rays = np.empty((need.size, 6), np.float32)  # (origin, offset to the target) rows
+        targets = np.take(c.lights, k, axis=0)
+        for axis in range(3):
+            start = np.take(n[axis], need)
+            start *= np.float32(2e-3)
+            start += np.take(p[axis], need)
+            target = targets[:, axis].copy()
+            if axis < 2:
+                target += jitter[axis]
+            rays[:, axis] = start
+            rays[:, 3 + axis] = target - start
+        seg = rays[:, 3:]
+        dist = np.sqrt(seg[:, 0] * seg[:, 0] + seg[:, 1] * seg[:, 1] + seg[:, 2] * seg[:, 2])
+        dist += np.float32(1e-6)
+        # Scene.occluded's segment: from 1 mm past the start to 1 mm short of the target
+        eps = np.float32(1e-3)
+        scale = np.maximum(dist - 2 * eps, np.float32(0.0))
+        scale /= dist
+        step_in = eps / dist
+        for axis in range(3):
+            rays[:, axis] += rays[:, 3 + axis] * step_in
+            rays[:, 3 + axis] *= scale
+        visible = ~building.current_scene().occluded_segments(rays)
         v0[need] = visible
         v1[need] = visible
     # light bounced off the floor reaches surfaces facing down (ceilings, undersides) most
-    bounce = np.take(c.bounce, cell) * (0.5 - 0.5 * n[2]) * (f0 + f1)
-    rad = alb * (np.take(c.ambient, cell) + bounce + c0 * v0 + c1 * v1)
+    bounce = n[2] * np.float32(-0.5)
+    bounce += np.float32(0.5)
+    bounce *= record["bounce"]
+    f0 += f1
+    bounce *= f0
+    ambient = record["ambient"]
+    light = bounce
+    light += ambient
+    c0 *= v0
+    light += c0
+    c1v = c1 * v1
+    light += c1v
+    rad = alb
+    rad *= light
 
     # 3. glossy floors: highlights of both lights (their reflections on polished floors)
     #    and a Fresnel sheen mirroring the region's walls at grazing angles
     gloss = np.take(tab.gloss, mat)
     shiny = np.flatnonzero(floor & (gloss > _MIN_GLOSS))
     if shiny.size:
-        view = -np.take(take(directions), shiny, axis=0).T.astype(
-            np.float32
-        )  # (3, s), floor normal +z
+        # (indexing, not np.take: directions may be a strided view, which np.take would copy)
+        rows = shiny if every else np.take(idx, shiny)
+        view = -np.asarray(np.asarray(directions)[rows], np.float32).T  # (3, s)
         g = gloss[shiny]
         sh = np.take(tab.shininess, mat[shiny])
         spec = np.zeros(shiny.size, np.float32)
-        for ld, cc, vis in ((l0, c0, v0), (l1, c1, v1)):
-            h = np.take(ld, shiny, axis=1) + view
+        for ld, inv, cc in ((l0, i0, c0), (l1, i1, c1v)):  # cc: the shadowed contribution
+            h = np.take(ld, shiny, axis=1) * np.take(inv, shiny) + view
             ndh = h[2] / (np.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]) + np.float32(1e-6))
             hot = np.flatnonzero(ndh > _SPEC_CUTOFF)
             if hot.size:
                 s = sh[hot]
                 q = shiny[hot]
-                spec[hot] += cc[q] * vis[q] * np.power(ndh[hot], s) * (s + 8.0) * np.float32(1 / 8)
+                spec[hot] += cc[q] * np.power(ndh[hot], s) * (s + 8.0) * np.float32(1 / 8)
         x = 1.0 - np.clip(view[2], 0.0, 1.0)
         x2 = x * x
-        sheen = (0.04 + 0.96 * x2 * x2 * x) * np.take(c.ambient, cell[shiny]) * np.float32(_SHEEN)
+        sheen = (0.04 + 0.96 * x2 * x2 * x) * ambient[shiny] * np.float32(_SHEEN)
         rad[:, shiny] += g * spec + (g * sheen) * c.wall[:, None]
     # 4. lit ceiling panels emit
     emit = np.take(tab.emission, mat)
@@ -1145,7 +1254,7 @@ def shade(
     if lit.size:
         rad[:, lit] = np.take(tab.base, mat[lit], axis=1) * emit[lit]
     if every:
-        return np.ascontiguousarray(rad.T)
-    out = np.zeros((n_rays, 3), np.float32)
-    out[idx] = rad.T
-    return out
+        return rad.T
+    out = np.zeros((3, n_rays), np.float32)
+    out[:, idx] = rad
+    return out.T

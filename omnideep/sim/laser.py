@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from omnideep.config import config_from_dict
-from omnideep.sim.omnicam import rays_to_world
+from omnideep.sim.omnicam import world_rays
 from omnideep.sim.scene import Scene
 
 __all__ = ["LaserConfig", "laser_azimuths", "render_laser"]
@@ -92,8 +92,7 @@ def render_laser(
         ``(num_beams,)`` float32 ranges in metres from the scanner centre.
     """
     rays, origin = _beams(config)
-    origins, directions = rays_to_world(pose, rays, origin)
-    hits = scene.cast(origins, directions)
+    hits = scene.cast_rays(world_rays(pose, rays, origin))
     noisy = hits.t + config.noise_std * rng.standard_normal(len(rays))
     lost = rng.random(len(rays)) < config.dropout_rate
     ranges = np.where(hits.hit & (hits.t <= config.max_range) & ~lost, noisy, config.max_range)

@@ -49,6 +49,9 @@ __all__ = [
     "Shader",
     "default_omni_camera",
     "omni_geometry",
+    "world_rays",
+    "rays_to_world",
+    "random_bytes",
     "cast_omni",
     "omni_ground_truth",
     "layout_from_normals",
@@ -258,11 +261,50 @@ def omni_geometry(camera: CameraModel, camera_height: float) -> OmniGeometry:
     )
 
 
+def random_bytes(rng: np.random.Generator, n: int) -> np.ndarray:
+    """``(n,)`` uniformly random uint8 from ``rng``'s bit generator (deterministic in its
+    state; several times faster than ``rng.bytes`` or ``rng.integers``), for sensor noise."""
+    return rng.bit_generator.random_raw((n + 7) // 8).view(np.uint8)[:n]
+
+
 def _pose(pose: np.ndarray) -> np.ndarray:
     p = np.asarray(pose, dtype=np.float64)
     if p.shape != (3,):
         raise ValueError(f"pose must have shape (3,) as (x, y, yaw), got {p.shape}")
     return p
+
+
+def world_rays(pose: np.ndarray, rays_robot: np.ndarray, origin_robot: np.ndarray) -> np.ndarray:
+    """Robot-frame rays ``(N, 3)`` from one robot-frame point ``(3,)`` as world rays packed for
+    :meth:`omnideep.sim.scene.Scene.cast_rays`.
+
+    Args:
+        pose: ``(3,)`` robot pose ``(x, y, yaw)`` in the world.
+        rays_robot: ``(N, 3)`` unit directions in the robot frame.
+        origin_robot: ``(3,)`` ray origin in the robot frame, metres.
+
+    Returns:
+        ``(N, 6)`` float32 rows ``(origin, direction)``, world frame.
+    """
+    x, y, yaw = _pose(pose)
+    c, s = math.cos(yaw), math.sin(yaw)
+    o = np.asarray(origin_robot, dtype=np.float64)
+    r = np.asarray(rays_robot, np.float32)
+    if r.ndim != 2 or r.shape[1] != 3 or o.shape != (3,):
+        raise ValueError(
+            f"need rays_robot (N, 3) and origin_robot (3,), got {r.shape} and {o.shape}"
+        )
+    rays = np.empty((len(r), 6), np.float32)
+    # column by column: numpy loops fastest along the N rays
+    for k, value in enumerate((x + c * o[0] - s * o[1], y + s * o[0] + c * o[1], o[2])):
+        rays[:, k] = value
+    c32, s32 = np.float32(c), np.float32(s)
+    np.multiply(r[:, 0], c32, out=rays[:, 3])
+    rays[:, 3] -= s32 * r[:, 1]
+    np.multiply(r[:, 0], s32, out=rays[:, 4])
+    rays[:, 4] += c32 * r[:, 1]
+    rays[:, 5] = r[:, 2]
+    return rays
 
 
 def rays_to_world(
@@ -276,15 +318,11 @@ def rays_to_world(
         origin_robot: ``(3,)`` ray origin in the robot frame, metres.
 
     Returns:
-        ``origins (N, 3)`` (a broadcast view) and ``directions (N, 3)``, float32, world frame.
+        ``origins (N, 3)`` and ``directions (N, 3)``, float32, world frame (the two halves of
+        :func:`world_rays`).
     """
-    x, y, yaw = _pose(pose)
-    c, s = math.cos(yaw), math.sin(yaw)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)
-    directions = rays_robot @ rot.T
-    o = np.asarray(origin_robot, dtype=np.float64)
-    origin = np.array([x + c * o[0] - s * o[1], y + s * o[0] + c * o[1], o[2]], dtype=np.float32)
-    return np.broadcast_to(origin, directions.shape), directions
+    rays = world_rays(pose, rays_robot, origin_robot)
+    return rays[:, :3], rays[:, 3:]
 
 
 def cast_omni(
@@ -296,10 +334,8 @@ def cast_omni(
         ``hits`` (``N`` rays, in ``geometry.pixel_index`` order), ``origins (N, 3)`` and
         ``directions (N, 3)`` in the world frame.
     """
-    origins, directions = rays_to_world(
-        pose, geometry.rays_robot, np.array([0.0, 0.0, geometry.camera_height])
-    )
-    return scene.cast(origins, directions), origins, directions
+    rays = world_rays(pose, geometry.rays_robot, np.array([0.0, 0.0, geometry.camera_height]))
+    return scene.cast_rays(rays), rays[:, :3], rays[:, 3:]
 
 
 def layout_from_normals(normals_world: np.ndarray, yaw: float, hit: np.ndarray) -> np.ndarray:
@@ -327,8 +363,17 @@ def layout_from_normals(normals_world: np.ndarray, yaw: float, hit: np.ndarray) 
     return layout
 
 
-def omni_ground_truth(hits: Hits, yaw: float, geometry: OmniGeometry) -> dict[str, np.ndarray]:
+def omni_ground_truth(
+    hits: Hits, yaw: float, geometry: OmniGeometry, *, scene: Scene | None = None
+) -> dict[str, np.ndarray]:
     """Per-pixel ground truth images from the hits of the annulus rays.
+
+    Args:
+        hits: the hits of the annulus rays (in ``geometry.pixel_index`` order).
+        yaw: robot yaw, radians.
+        geometry: the camera's cached geometry.
+        scene: the scene ``hits`` were cast in; if given (with ``hits.triangle``), the layout
+            class is found once per triangle instead of once per ray (the same classes).
 
     Returns:
         ``range`` (H, W) float32 metres along the ray (0 where invalid or nothing was hit),
@@ -340,13 +385,22 @@ def omni_ground_truth(hits: Hits, yaw: float, geometry: OmniGeometry) -> dict[st
     h, w = geometry.shape
     idx = geometry.pixel_index
     rng_img = np.zeros(h * w, np.float32)
-    rng_img[idx] = np.where(hits.hit, hits.t, 0.0)
+    rng_img[idx] = np.where(hits.hit, hits.t, np.float32(0.0))
     semantic = np.full(h * w, IGNORE, np.uint8)
-    semantic[idx] = np.where(hits.hit, hits.semantic, _VOID)
+    semantic[idx] = np.where(hits.hit, hits.semantic, np.uint8(_VOID))
     layout = np.full(h * w, IGNORE, np.uint8)
-    layout[idx] = layout_from_normals(hits.normal, yaw, hits.hit)
+    if scene is not None and hits.triangle is not None:
+        # one class per triangle (the trailing row: misses), looked up per ray
+        per_triangle = np.ones(scene.num_triangles + 1, bool)
+        per_triangle[-1] = False
+        tri_layout = layout_from_normals(
+            np.concatenate([scene.tri_normal, np.zeros((1, 3), np.float32)]), yaw, per_triangle
+        )
+        layout[idx] = np.take(tri_layout, hits.triangle)
+    else:
+        layout[idx] = layout_from_normals(hits.normal, yaw, hits.hit)
     instance = np.full(h * w, NO_INSTANCE, np.int32)
-    instance[idx] = np.where(hits.hit, hits.object_id, NO_INSTANCE)
+    instance[idx] = np.where(hits.hit, hits.object_id, np.int32(NO_INSTANCE))
     return {
         "range": rng_img.reshape(h, w),
         "semantic": semantic.reshape(h, w),
@@ -361,8 +415,10 @@ class _EffectMaps:
     """Per-camera constants of image formation (cached by :func:`_effect_maps`)."""
 
     vignette_rays: np.ndarray  # (N, 1) float32 vignetting gain of the annulus rays
-    blind_index: np.ndarray  # (B,) int64 flat indices of the blind-spot pixels
     blind_bgr: np.ndarray  # (B, 3) float32 vignetted radiance of the camera's reflection (BGR)
+    # (H * W,) int64: each pixel's row in the composed source table (the N annulus rays, then
+    # the B blind-spot pixels, then one black row for everything else)
+    source: np.ndarray
     inside: np.ndarray  # (H, W, 3) uint8, 255 inside the mirror rim, 0 beyond
 
 
@@ -379,21 +435,15 @@ def _effect_maps(geometry: OmniGeometry, vignetting: float) -> _EffectMaps:
     blind = np.flatnonzero((body > 0) & ~geometry.valid.ravel())
     tint = np.array([1.08, 1.0, 1.0], np.float32)  # BGR: slightly bluish
     inside = (r <= geometry.r_max + 0.5).reshape(geometry.shape)
+    n = len(geometry.pixel_index)
+    source = np.full(r.size, n + len(blind), np.int64)
+    source[geometry.pixel_index] = np.arange(n)
+    source[blind] = n + np.arange(len(blind))
     return _EffectMaps(
         vignette_rays=np.ascontiguousarray(gain[geometry.pixel_index][:, None]),
-        blind_index=blind,
         blind_bgr=np.ascontiguousarray((body * gain)[blind][:, None] * tint[None, :]),
+        source=source,
         inside=np.repeat(inside[:, :, None], 3, axis=2).astype(np.uint8) * 255,
-    )
-
-
-def _scatter_rows(image: np.ndarray, index: np.ndarray, rows: np.ndarray) -> None:
-    """``image[index] = rows`` for float32 ``(M, 3)`` arrays, as one 12-byte record per row."""
-    target = image.view(np.dtype((np.void, 12))).reshape(-1)
-    np.put(
-        target,
-        index,
-        np.ascontiguousarray(rows, dtype=np.float32).view(np.dtype((np.void, 12))).reshape(-1),
     )
 
 
@@ -419,49 +469,62 @@ def apply_camera_effects(
     Returns:
         ``(H, W, 3)`` uint8 RGB.
     """
-    if radiance.shape != (len(geometry.pixel_index), 3):
+    n = len(geometry.pixel_index)
+    if radiance.shape != (n, 3):
         raise ValueError(
-            f"radiance must have shape ({len(geometry.pixel_index)}, 3) (one row per annulus ray), got {radiance.shape}"
+            f"radiance must have shape ({n}, 3) (one row per annulus ray), got {radiance.shape}"
         )
     h, w = geometry.shape
     maps = _effect_maps(geometry, effects.vignetting)
     # Step 1: exposure (auto + jitter) and white balance, as one gain per channel.
     gain = effects.exposure
     if effects.auto_exposure:
-        mean = float(radiance.mean()) if len(radiance) else 0.0
+        rows = radiance.T if radiance.T.flags.c_contiguous else radiance  # (a planar shader's)
+        mean = float(rows.mean()) if len(radiance) else 0.0
         auto = effects.auto_exposure_target / max(mean, 1e-6)
         gain *= min(max(auto, effects.exposure_range[0]), effects.exposure_range[1])
     draws = rng.standard_normal(4)
     gain *= math.exp(effects.exposure_jitter * draws[0])
     channel_gain = (gain * np.exp(effects.white_balance_jitter * draws[1:])).astype(np.float32)
     # The image is formed in OpenCV's BGR channel order (JPEG encodes BGR) and turned to RGB last.
-    bgr_gain = channel_gain[::-1][None, :]
-    # Step 2: compose the vignetted optical image.
-    img = np.zeros((h * w, 3), np.float32)
+    bgr_gain = channel_gain[::-1]
+    # Step 2: compose the vignetted optical image: a table of the source rows (annulus rays,
+    # the camera's reflection in the blind spot, black), gathered per pixel.
+    blind = len(maps.blind_bgr)
+    source = np.empty((n + blind + 1, 3), np.float32)
+    for k in range(3):  # channel by channel: numpy loops fastest along the rays
+        np.multiply(radiance[:, 2 - k], maps.vignette_rays[:, 0] * bgr_gain[k], out=source[:n, k])
     if effects.blind_spot:
-        _scatter_rows(img, maps.blind_index, maps.blind_bgr * bgr_gain)
-    _scatter_rows(img, geometry.pixel_index, radiance[:, ::-1] * (maps.vignette_rays * bgr_gain))
-    img = img.reshape(h, w, 3)
+        np.multiply(maps.blind_bgr, bgr_gain[None, :], out=source[n : n + blind])
+    else:
+        source[n : n + blind] = 0.0
+    source[-1] = 0.0
+    img = np.take(source, maps.source, axis=0).reshape(h, w, 3)
     # Step 3: optical blur.
     if effects.blur_sigma_px > 0:
         cv2.GaussianBlur(
             img, (0, 0), effects.blur_sigma_px, dst=img, borderType=cv2.BORDER_REPLICATE
         )
     np.maximum(img, 0.0, out=img)
-    # Step 4: sensor noise, independent per pixel and channel: uniform draws with the std of
-    # shot + read noise (as good as Gaussian ones once quantised to 8 bits, at a third the cost).
+    # Step 4: sensor noise, independent per pixel and channel: uniform draws (256 levels, from
+    # random bytes) with the std of shot + read noise (as good as Gaussian ones once quantised
+    # to 8 bits, at a fraction of the cost).
     if effects.shot_noise > 0 or effects.read_noise > 0:
-        std = img * np.float32(effects.shot_noise)
-        std += np.float32(effects.read_noise**2)
+        std = cv2.addWeighted(img, effects.shot_noise, img, 0.0, effects.read_noise**2)
         cv2.sqrt(std, std)
-        noise = rng.random(img.shape, dtype=np.float32)
-        noise -= np.float32(0.5)
-        noise *= np.float32(2.0 * math.sqrt(3.0))
-        noise *= std
-        img += noise
+        # a byte b is uniform on 0..255: (b - 127.5) / 256 has the variance of U(-1/2, 1/2)
+        # to 2e-5; scaled by 2 sqrt(3) it has unit variance
+        k = 2.0 * math.sqrt(3.0) / 256.0
+        byte = random_bytes(rng, img.size).reshape(img.shape)
+        noise = cv2.addWeighted(byte, k, byte, 0.0, -127.5 * k, dtype=cv2.CV_32F)
+        cv2.multiply(noise, std, dst=noise)
+        cv2.add(img, noise, dst=img)
     # Step 5: gamma and 8-bit quantisation (rounded, saturated); black beyond the rim.
-    np.clip(img, 0.0, 1.0, out=img)
-    cv2.pow(img, 1.0 / effects.gamma, img)
+    # (clipped from below at what encodes to 0.25 rather than at 0: the same 8-bit black, and
+    # np.power is 3x slower at 0)
+    black = np.float32((0.25 / 255.0) ** effects.gamma)
+    np.clip(img, black, np.float32(1.0), out=img)
+    np.power(img, np.float32(1.0 / effects.gamma), out=img)
     bgr = cv2.convertScaleAbs(img, alpha=255.0)
     cv2.bitwise_and(bgr, maps.inside, dst=bgr)
     # Step 6: JPEG compression.
@@ -531,7 +594,7 @@ def render_omni(
     t = time.perf_counter()
     hits, origins, directions = cast_omni(scene, pose, geometry)
     t = _tick(timings, "omni_cast", t)
-    gt = omni_ground_truth(hits, float(pose[2]), geometry)
+    gt = omni_ground_truth(hits, float(pose[2]), geometry, scene=scene)
     t = _tick(timings, "omni_ground_truth", t)
     radiance = np.asarray(shader(hits, origins, directions, shade_rng), dtype=np.float32)
     t = _tick(timings, "omni_shade", t)

@@ -7,7 +7,8 @@ A pinhole depth camera with known extrinsics on the robot (docs/CONVENTIONS.md: 
    by the mount's downward tilt into the robot frame;
 2. **cast** from the optical centre into the world;
 3. **depth**: the ``z`` depth along the optical axis, ``t * ray_z``;
-4. **noise**: Gaussian with a std growing with depth, ``sigma(z) = noise_a + noise_b z + noise_c z^2``;
+4. **noise**: Gaussian (:func:`standard_normal_table`) with a std growing with depth,
+   ``sigma(z) = noise_a + noise_b z + noise_c z^2``;
 5. **dropouts** (0 = no return): a random fraction ``dropout_rate`` of pixels, surfaces whose
    returned signal ``reflectivity * cos(incidence) / (z / 1 m)^2`` is below
    ``min_signal`` (dark or oblique surfaces far away), incidence beyond
@@ -27,9 +28,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy import special
 
 from omnideep.config import config_from_dict
-from omnideep.sim.omnicam import rays_to_world, tile_order
+from omnideep.sim.omnicam import random_bytes, tile_order, world_rays
 from omnideep.sim.scene import Hits, Scene
 
 __all__ = [
@@ -39,7 +41,9 @@ __all__ = [
     "range_camera_rotation",
     "render_range_camera",
     "Reflectivity",
+    "MaterialReflectivity",
     "material_reflectivity",
+    "standard_normal_table",
 ]
 
 #: ``reflectivity(hits) -> (N,)`` float in [0, 1] of the surfaces at the infrared wavelength.
@@ -158,7 +162,31 @@ class RangeCameraConfig:
         return fx, fy, (self.width - 1) / 2.0, (self.height - 1) / 2.0
 
 
-def material_reflectivity(albedo: np.ndarray) -> Reflectivity:
+class MaterialReflectivity:
+    """Reflectivity looked up per material id (what :func:`material_reflectivity` returns).
+
+    Args:
+        albedo: ``(M, 3)`` linear RGB (or ``(M,)``) albedo of each material id; the mean over
+            the channels stands in for the infrared reflectivity.
+    """
+
+    def __init__(self, albedo: np.ndarray) -> None:
+        table = np.asarray(albedo, np.float32)
+        if table.ndim not in (1, 2) or (table.ndim == 2 and table.shape[1] != 3):
+            raise ValueError(f"material albedo must be (M, 3) or (M,), got {table.shape}")
+        table = table.mean(axis=1) if table.ndim == 2 else table
+        # read at material + 1: a miss (-1) and unknown ids (clipped to the last row) read 0
+        self._table = np.concatenate([[0.0], table, [0.0]]).astype(np.float32)
+
+    def of_materials(self, material: np.ndarray) -> np.ndarray:
+        """``(N,)`` float32 reflectivity of material ids ``(N,)``; 0 for -1 and unknown ids."""
+        return np.take(self._table, np.asarray(material, np.int64) + 1, mode="clip")
+
+    def __call__(self, hits: Hits) -> np.ndarray:
+        return self.of_materials(hits.material)
+
+
+def material_reflectivity(albedo: np.ndarray) -> MaterialReflectivity:
     """A reflectivity function from a per-material albedo table.
 
     Args:
@@ -168,15 +196,21 @@ def material_reflectivity(albedo: np.ndarray) -> Reflectivity:
     Returns:
         ``reflectivity(hits) -> (N,)`` float32; 0 for misses and unknown material ids.
     """
-    table = np.asarray(albedo, np.float32)
-    table = table.mean(axis=1) if table.ndim == 2 else table.reshape(-1)
-    table = np.concatenate([table, [0.0]]).astype(np.float32)  # index -1 (a miss) reads 0
+    return MaterialReflectivity(albedo)
 
-    def reflectivity(hits: Hits) -> np.ndarray:
-        m = np.asarray(hits.material)
-        return table[np.where((m >= 0) & (m < len(table) - 1), m, -1)]
 
-    return reflectivity
+#: Standard normal quantiles at the midpoints of 2^16 equally likely bins (|z| <= 4.32).
+_NORMAL_QUANTILES = special.ndtri((np.arange(1 << 16) + 0.5) / (1 << 16)).astype(np.float32)
+
+
+def standard_normal_table(rng: np.random.Generator, n: int) -> np.ndarray:
+    """``(n,)`` float32 standard normal draws by inverse-transform sampling of a table.
+
+    Each draw picks one of 2^16 equally likely quantiles with 16 random bits: a Gaussian to
+    well below a millimetre of depth noise (std 1 - 1e-5, tails cut at 4.3 sigma, which a
+    Gaussian passes once in 60 000 draws) at a fifth of the cost of ``rng.standard_normal``.
+    """
+    return np.take(_NORMAL_QUANTILES, random_bytes(rng, 2 * n).view(np.uint16))
 
 
 def range_camera_rotation(tilt_deg: float) -> np.ndarray:
@@ -248,32 +282,42 @@ def render_range_camera(
         ``(height, width)`` float32 z depth in metres, 0 where there is no return.
     """
     geometry = range_camera_geometry(config)
-    # Step 1-2: rays into the world and cast.
-    origins, directions = rays_to_world(pose, geometry.rays_robot, geometry.origin_robot)
-    hits = scene.cast(origins, directions)
-    # Step 3: z depth along the optical axis.
-    depth = np.where(hits.hit, hits.t, np.inf) * geometry.ray_z
+    # Step 1-2: rays into the world and cast (t and the hit triangle: the camera reads no more).
+    rays = world_rays(pose, geometry.rays_robot, geometry.origin_robot)
+    t, triangle = scene.intersect(rays)
+    hit = triangle < scene.num_triangles
+    # Step 3: z depth along the optical axis (inf for a miss).
+    depth = t * geometry.ray_z
     # Step 4: noise growing with depth.
-    finite = np.where(hits.hit, depth, 0.0)
-    sigma = config.noise_a + config.noise_b * finite + config.noise_c * finite * finite
-    z = rng.standard_normal(depth.shape, dtype=np.float32)
-    noisy = depth + sigma * z
+    finite = np.where(hit, depth, np.float32(0.0))
+    sigma = np.float32(config.noise_c) * finite
+    sigma += np.float32(config.noise_b)
+    sigma *= finite
+    sigma += np.float32(config.noise_a)
+    noisy = standard_normal_table(rng, len(depth))
+    noisy *= sigma
+    noisy += depth
     # Step 5: dropouts.
-    cos_inc = np.abs(np.einsum("ij,ij->i", hits.normal, directions))
-    rho = (
-        config.default_reflectivity
-        if reflectivity is None
-        else np.asarray(reflectivity(hits), np.float32)
-    )
-    signal = rho * cos_inc / np.maximum(finite, 1e-3) ** 2
-    keep = (
-        hits.hit
-        & (depth >= config.min_range)
-        & (depth <= config.max_range)
-        & (cos_inc >= math.cos(math.radians(config.max_incidence_deg)))
-        & (signal >= config.min_signal)
-        & (rng.random(depth.shape, dtype=np.float32) >= config.dropout_rate)
-    )
+    n = scene.triangle_normals(triangle)  # (3, N), either side: only |cos| matters
+    cos_inc = n[0] * rays[:, 3]
+    cos_inc += n[1] * rays[:, 4]
+    cos_inc += n[2] * rays[:, 5]
+    np.abs(cos_inc, out=cos_inc)
+    if reflectivity is None:
+        rho = np.float32(config.default_reflectivity)
+    elif isinstance(reflectivity, MaterialReflectivity):
+        rho = reflectivity.of_materials(scene.triangle_materials(triangle))
+    else:
+        rho = np.asarray(reflectivity(scene.hits(rays, t, triangle)), np.float32)
+    near = np.maximum(finite, np.float32(1e-3))
+    near *= near
+    signal = rho * cos_inc
+    signal /= near
+    keep = (depth >= config.min_range) & (depth <= config.max_range)  # False for misses
+    keep &= cos_inc >= np.float32(math.cos(math.radians(config.max_incidence_deg)))
+    keep &= signal >= np.float32(config.min_signal)
+    keep &= rng.random(len(depth), dtype=np.float32) >= np.float32(config.dropout_rate)
+    np.maximum(noisy, np.float32(1e-3), out=noisy)
     out = np.empty(config.height * config.width, np.float32)
-    out[geometry.pixel_index] = np.where(keep, np.maximum(noisy, 1e-3), 0.0)
+    out[geometry.pixel_index] = np.where(keep, noisy, np.float32(0.0))
     return out.reshape(config.height, config.width)

@@ -3,7 +3,10 @@
 A :class:`Scene` merges :class:`MeshPart` s (triangles plus their semantic class, object id
 and material) into one Open3D ``RaycastingScene``; :meth:`Scene.cast` returns a
 :class:`Hits` record whose per-ray attributes are looked up from the hit triangle. Every
-sensor of the simulator (omni camera, range camera, laser, sonar) casts through here.
+sensor of the simulator (omni camera, range camera, laser, sonar) casts through here, with
+its rays packed once as ``(N, 6)`` float32 rows (:func:`ray_buffer`,
+:func:`omnideep.sim.omnicam.world_rays`) that Open3D reads in place; :meth:`Scene.intersect`
+is the lean path (distance and triangle id only) for sensors that need little per hit.
 
 World frame: metres, ``z`` up, the floor at ``z = 0`` (docs/CONVENTIONS.md).
 """
@@ -15,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import open3d as o3d
 
-__all__ = ["MeshPart", "Hits", "Scene", "box_part"]
+__all__ = ["MeshPart", "Hits", "Scene", "box_part", "ray_buffer"]
 
 _MISS = np.uint32(o3d.t.geometry.RaycastingScene.INVALID_ID)
 
@@ -100,6 +103,11 @@ class Hits:
         object_id: ``(N,)`` int32, -1 for a miss.
         material: ``(N,)`` int32, -1 for a miss.
         hit: ``(N,)`` bool.
+        triangle: ``(N,)`` int64 index of the hit triangle in the scene's merged triangle list,
+            ``Scene.num_triangles`` for a miss; ``None`` where the hits were not cast.
+
+    :meth:`Scene.cast` stores ``point`` and ``normal`` as transposed views of planar
+    ``(3, N)`` arrays (what the shader computes with); index them like any ``(N, 3)`` array.
     """
 
     t: np.ndarray
@@ -109,6 +117,26 @@ class Hits:
     object_id: np.ndarray
     material: np.ndarray
     hit: np.ndarray
+    triangle: np.ndarray | None = None
+
+
+def ray_buffer(origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Pack rays into the ``(N, 6)`` float32 ``(origin, direction)`` rows the ray caster reads.
+
+    Args:
+        origins: ``(N, 3)`` (or a broadcast view) ray origins, metres.
+        directions: ``(N, 3)`` ray directions.
+    """
+    origins, directions = np.asarray(origins), np.asarray(directions)
+    if origins.shape != directions.shape or origins.ndim != 2 or origins.shape[1] != 3:
+        raise ValueError(
+            f"rays need origins and directions of shape (N, 3), got {origins.shape} and {directions.shape}"
+        )
+    rays = np.empty((len(origins), 6), np.float32)
+    for k in range(3):  # column by column: numpy loops fastest along the N rays
+        rays[:, k] = origins[:, k]
+        rays[:, 3 + k] = directions[:, k]
+    return rays
 
 
 class Scene:
@@ -120,6 +148,8 @@ class Scene:
     """
 
     def __init__(self, parts: list[MeshPart], *, nthreads: int = 0) -> None:
+        from omnideep.classes import SEMANTIC
+
         if not parts:
             raise ValueError("Scene needs at least one MeshPart")
         offsets = np.cumsum([0] + [len(p.vertices) for p in parts])
@@ -131,6 +161,19 @@ class Scene:
         self.tri_semantic = np.repeat([p.semantic for p in parts], counts).astype(np.uint8)
         self.tri_object = np.repeat([p.object_id for p in parts], counts).astype(np.int32)
         self.tri_material = np.repeat([p.material for p in parts], counts).astype(np.int32)
+        # Unit normals per triangle (their sign is fixed per ray: facing its origin).
+        v = self.vertices.astype(np.float64)[self.triangles]
+        normal = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        length = np.linalg.norm(normal, axis=1, keepdims=True)
+        normal = np.divide(normal, length, out=np.zeros_like(normal), where=length > 0)
+        self.tri_normal = normal.astype(np.float32)
+        # Per-triangle tables with one more row, read by misses (triangle = num_triangles).
+        self._semantic = np.append(self.tri_semantic, SEMANTIC.index("void")).astype(np.uint8)
+        self._object = np.append(self.tri_object, -1).astype(np.int32)
+        self._material = np.append(self.tri_material, -1).astype(np.int32)
+        self._normal = np.ascontiguousarray(
+            np.concatenate([self.tri_normal, np.zeros((1, 3), np.float32)]).T
+        )  # (3, T + 1) planar
         self.nthreads = nthreads
         self._scene = o3d.t.geometry.RaycastingScene()
         mesh = o3d.t.geometry.TriangleMesh()
@@ -143,53 +186,122 @@ class Scene:
         return len(self.triangles)
 
     @staticmethod
-    def _rays(origins: np.ndarray, directions: np.ndarray) -> o3d.core.Tensor:
-        origins = np.asarray(origins, dtype=np.float32)
-        directions = np.asarray(directions, dtype=np.float32)
-        if origins.shape != directions.shape or origins.ndim != 2 or origins.shape[1] != 3:
+    def _check_rays(rays: np.ndarray) -> np.ndarray:
+        if not (
+            isinstance(rays, np.ndarray)
+            and rays.dtype == np.float32
+            and rays.ndim == 2
+            and rays.shape[1] == 6
+            and rays.flags.c_contiguous
+        ):
             raise ValueError(
-                f"rays need origins and directions of shape (N, 3), got {origins.shape} and {directions.shape}"
+                "rays must be a C-contiguous (N, 6) float32 array of (origin, direction) rows "
+                f"(see ray_buffer), got {getattr(rays, 'shape', None)} {getattr(rays, 'dtype', None)}"
             )
-        return o3d.core.Tensor(np.ascontiguousarray(np.concatenate([origins, directions], axis=1)))
+        return rays
 
     def cast(self, origins: np.ndarray, directions: np.ndarray) -> Hits:
         """Cast rays ``(N, 3)`` from ``origins`` along unit ``directions``; returns :class:`Hits`."""
-        from omnideep.classes import SEMANTIC
+        return self.cast_rays(ray_buffer(origins, directions))
 
-        res = self._scene.cast_rays(self._rays(origins, directions), nthreads=self.nthreads)
-        t = res["t_hit"].numpy()
-        prim = res["primitive_ids"].numpy()
-        hit = prim != _MISS
-        idx = np.where(hit, prim, 0).astype(np.int64)
-        normal = res["primitive_normals"].numpy()
-        d = np.asarray(directions, dtype=np.float32)
-        flip = np.einsum("ij,ij->i", normal, d) > 0
-        normal = np.where(flip[:, None], -normal, normal)
-        normal[~hit] = 0.0
-        point = np.asarray(origins, np.float32) + d * np.where(hit, t, 0.0)[:, None]
-        semantic = np.where(hit, self.tri_semantic[idx], SEMANTIC.index("void")).astype(np.uint8)
+    def intersect(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest hit of each ray, and nothing else (the lean path of :meth:`cast_rays`).
+
+        Args:
+            rays: ``(N, 6)`` float32 C-contiguous ``(origin, unit direction)`` rows
+                (:func:`ray_buffer`); read in place.
+
+        Returns:
+            ``t (N,)`` float32 metres (``inf`` for a miss) and ``triangle (N,)`` int64 (the
+            hit triangle's index, :attr:`num_triangles` for a miss).
+        """
+        res = self._scene.cast_rays(
+            o3d.core.Tensor.from_numpy(self._check_rays(rays)), nthreads=self.nthreads
+        )
+        triangle = res["primitive_ids"].numpy().astype(np.int64)
+        np.minimum(triangle, self.num_triangles, out=triangle)  # the miss id is 2^32 - 1
+        return res["t_hit"].numpy(), triangle
+
+    def triangle_normals(self, triangle: np.ndarray) -> np.ndarray:
+        """``(3, N)`` float32 planar unit normals of triangles ``(N,)`` (indices as
+        :meth:`intersect` returns them; 0 for a miss), on the side their winding gives."""
+        return np.take(self._normal, triangle, axis=1)
+
+    def triangle_materials(self, triangle: np.ndarray) -> np.ndarray:
+        """``(N,)`` int32 material of triangles ``(N,)`` (as :meth:`intersect` returns them;
+        -1 for a miss)."""
+        return np.take(self._material, triangle)
+
+    def cast_rays(self, rays: np.ndarray) -> Hits:
+        """:meth:`cast` of rays packed as ``(N, 6)`` float32 rows (:func:`ray_buffer`)."""
+        t, triangle = self.intersect(rays)
+        return self.hits(rays, t, triangle)
+
+    def hits(self, rays: np.ndarray, t: np.ndarray, triangle: np.ndarray) -> Hits:
+        """:class:`Hits` of ``rays`` (``(N, 6)``) from their :meth:`intersect` result."""
+        hit = triangle < self.num_triangles
+        t0 = np.where(hit, t, np.float32(0.0))
+        # planar (3, N) hit points and normals; the normal is turned to face the ray's origin
+        point = np.empty((3, len(t)), np.float32)
+        for k in range(3):
+            np.multiply(rays[:, 3 + k], t0, out=point[k])
+            point[k] += rays[:, k]
+        normal = self.triangle_normals(triangle)
+        dot = normal[0] * rays[:, 3]
+        dot += normal[1] * rays[:, 4]
+        dot += normal[2] * rays[:, 5]
+        normal *= np.where(dot > 0, np.float32(-1.0), np.float32(1.0))
         return Hits(
-            t=np.where(hit, t, np.inf).astype(np.float32),
-            point=point.astype(np.float32),
-            normal=normal.astype(np.float32),
-            semantic=semantic,
-            object_id=np.where(hit, self.tri_object[idx], -1).astype(np.int32),
-            material=np.where(hit, self.tri_material[idx], -1).astype(np.int32),
+            t=t,
+            point=point.T,
+            normal=normal.T,
+            semantic=np.take(self._semantic, triangle),
+            object_id=np.take(self._object, triangle),
+            material=np.take(self._material, triangle),
             hit=hit,
+            triangle=triangle,
         )
 
-    def occluded(self, origins: np.ndarray, directions: np.ndarray, distances: np.ndarray) -> np.ndarray:
+    def occluded(
+        self, origins: np.ndarray, directions: np.ndarray, distances: np.ndarray
+    ) -> np.ndarray:
         """Whether anything lies on each ray between ``1e-3`` m and ``distances`` (shadow rays).
 
         Returns:
             ``(N,)`` bool.
         """
         # Open3D takes one scalar tfar: scale each direction by its segment length instead.
-        eps = 1e-3
+        eps = np.float32(1e-3)
         d = np.asarray(directions, np.float32)
         dist = np.asarray(distances, np.float32)
-        o = np.asarray(origins, np.float32) + eps * d
-        seg = d * np.maximum(dist - 2 * eps, 0.0)[:, None]
-        rays = self._rays(o, seg)
-        res = self._scene.test_occlusions(rays, tnear=0.0, tfar=1.0, nthreads=self.nthreads)
-        return res.numpy().astype(bool)
+        n = len(d)
+        if d.shape != (n, 3) or np.shape(origins) != (n, 3) or dist.shape != (n,):
+            raise ValueError(
+                f"occluded needs origins and directions (N, 3) and distances (N,), got "
+                f"{np.shape(origins)}, {d.shape} and {dist.shape}"
+            )
+        o = np.asarray(origins)
+        length = np.maximum(dist - 2 * eps, np.float32(0.0))
+        rays = np.empty((len(d), 6), np.float32)
+        for k in range(3):  # column by column: numpy loops fastest along the N rays
+            np.multiply(d[:, k], eps, out=rays[:, k])
+            rays[:, k] += o[:, k]
+            np.multiply(d[:, k], length, out=rays[:, 3 + k])
+        return self.occluded_segments(rays)
+
+    def occluded_segments(self, rays: np.ndarray) -> np.ndarray:
+        """Whether anything lies on each segment ``origin + s * offset``, ``0 <= s <= 1``.
+
+        Args:
+            rays: ``(N, 6)`` float32 C-contiguous ``(origin, offset)`` rows, metres.
+
+        Returns:
+            ``(N,)`` bool.
+        """
+        res = self._scene.test_occlusions(
+            o3d.core.Tensor.from_numpy(self._check_rays(rays)),
+            tnear=0.0,
+            tfar=1.0,
+            nthreads=self.nthreads,
+        )
+        return res.numpy().view(np.bool_)

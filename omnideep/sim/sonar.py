@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from omnideep.config import config_from_dict
-from omnideep.sim.omnicam import rays_to_world
+from omnideep.sim.omnicam import world_rays
 from omnideep.sim.scene import Scene
 
 __all__ = ["SONAR_RING", "SonarConfig", "sonar_rays", "render_sonar"]
@@ -159,9 +159,10 @@ def render_sonar(
     x, y, yaw = np.asarray(pose, dtype=np.float64)
     c, s = math.cos(yaw), math.sin(yaw)
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)
-    origins = origins_r @ rot.T + np.array([x, y, 0.0], np.float32)
-    _, directions = rays_to_world(pose, dirs_r, np.zeros(3))
-    hits = scene.cast(origins, directions)
+    rays = world_rays(pose, dirs_r, np.zeros(3))
+    rays[:, :3] = origins_r @ rot.T + np.array([x, y, 0.0], np.float32)
+    hits = scene.cast_rays(rays)
+    directions = rays[:, 3:]
     # Step 1: a ray echoes where it meets the surface close to its normal.
     cos_inc = np.abs(np.einsum("ij,ij->i", hits.normal, directions))
     echo = hits.hit & (cos_inc >= math.cos(math.radians(config.specular_angle_deg)))

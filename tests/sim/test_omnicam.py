@@ -14,9 +14,14 @@ from omnideep.sim.omnicam import (
     NO_INSTANCE,
     CameraEffects,
     apply_camera_effects,
+    cast_omni,
     default_omni_camera,
     omni_geometry,
+    omni_ground_truth,
+    random_bytes,
+    rays_to_world,
     render_omni,
+    world_rays,
 )
 
 HEIGHT = 1.1
@@ -247,3 +252,48 @@ def test_rays_follow_the_image_azimuth_convention_for_any_camera_model():
         inner, outer = r < np.percentile(r, 10), r > np.percentile(r, 90)
         assert g.rays_robot[inner, 2].mean() < g.rays_robot[outer, 2].mean() < 0.5
         assert (g.rays_robot[inner, 2] < -0.5).all()  # near the blind spot: the floor
+
+
+def test_world_rays_turn_and_place_the_robot_frame_rays():
+    rays_robot = np.array([[1, 0, 0], [0, 1, 0], [0, 0, -1]], np.float32)
+    rays = world_rays(np.array([2.0, 3.0, math.pi / 2]), rays_robot, np.array([0.5, 0.0, 1.1]))
+    assert rays.shape == (3, 6) and rays.dtype == np.float32 and rays.flags.c_contiguous
+    np.testing.assert_allclose(rays[:, :3], np.tile([2.0, 3.5, 1.1], (3, 1)), atol=1e-6)
+    # yaw 90 deg: robot forward is world +y, robot left is world -x
+    np.testing.assert_allclose(rays[:, 3:], [[0, 1, 0], [-1, 0, 0], [0, 0, -1]], atol=1e-6)
+    origins, directions = rays_to_world(
+        np.array([2.0, 3.0, math.pi / 2]), rays_robot, [0.5, 0, 1.1]
+    )
+    np.testing.assert_array_equal(origins, rays[:, :3])
+    np.testing.assert_array_equal(directions, rays[:, 3:])
+
+
+def test_random_bytes_are_uniform_and_reproducible():
+    a = random_bytes(np.random.default_rng(3), 100_001)
+    assert a.shape == (100_001,) and a.dtype == np.uint8
+    np.testing.assert_array_equal(a, random_bytes(np.random.default_rng(3), 100_001))
+    counts = np.bincount(a, minlength=256)
+    assert counts.min() > 0.7 * len(a) / 256 and counts.max() < 1.3 * len(a) / 256
+    assert abs(a.mean() - 127.5) < 1.0
+
+
+def test_ground_truth_layout_per_triangle_equals_per_ray(room, geometry):
+    pose = np.array([3.0, 2.5, 0.7])
+    hits, _, _ = cast_omni(room, pose, geometry)
+    per_ray = omni_ground_truth(hits, float(pose[2]), geometry)
+    per_triangle = omni_ground_truth(hits, float(pose[2]), geometry, scene=room)
+    for name in per_ray:
+        np.testing.assert_array_equal(per_triangle[name], per_ray[name], err_msg=name)
+    assert (per_ray["layout"] != IGNORE).sum() == geometry.valid.sum()  # every ray hit the room
+
+
+def test_effects_accept_radiance_in_any_memory_layout(geometry):
+    n = len(geometry.pixel_index)
+    planar = np.random.default_rng(0).random((3, n), dtype=np.float32) * 0.5
+    rows = np.ascontiguousarray(planar.T)
+    eff = CameraEffects()
+    a = apply_camera_effects(planar.T, geometry, eff, np.random.default_rng(4))
+    b = apply_camera_effects(rows, geometry, eff, np.random.default_rng(4))
+    c = apply_camera_effects(rows.astype(np.float64), geometry, eff, np.random.default_rng(4))
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a, c)

@@ -9,10 +9,13 @@ import numpy as np
 import pytest
 
 from omnideep.sim.rangecam import (
+    MaterialReflectivity,
     RangeCameraConfig,
+    material_reflectivity,
     range_camera_geometry,
     range_camera_rotation,
     render_range_camera,
+    standard_normal_table,
 )
 
 CLEAN = dict(
@@ -140,3 +143,35 @@ def test_extrinsics_map_the_optical_axis_and_centre():
     assert k[0, 2] == pytest.approx((cfg.width - 1) / 2) and k[0, 0] == pytest.approx(
         cfg.width / 2 / math.tan(math.radians(20))
     )
+
+
+def test_table_normals_have_unit_variance_and_gaussian_tails():
+    z = standard_normal_table(np.random.default_rng(0), 400_000)
+    assert z.dtype == np.float32 and z.shape == (400_000,)
+    np.testing.assert_array_equal(z, standard_normal_table(np.random.default_rng(0), 400_000))
+    assert abs(z.mean()) < 0.01 and z.std() == pytest.approx(1.0, abs=0.01)
+    for k, share in ((1.0, 0.3173), (2.0, 0.0455), (3.0, 0.0027)):  # two-sided Gaussian tails
+        assert (np.abs(z) > k).mean() == pytest.approx(share, rel=0.1)
+    assert np.abs(z).max() < 4.4
+
+
+def test_material_reflectivity_reads_the_mean_albedo_and_zero_for_misses():
+    refl = material_reflectivity(np.array([[0.2, 0.4, 0.6], [1.0, 1.0, 1.0]], np.float32))
+    assert isinstance(refl, MaterialReflectivity)
+    np.testing.assert_allclose(refl.of_materials(np.array([0, 1, -1, 2, 7])), [0.4, 1, 0, 0, 0])
+    with pytest.raises(ValueError, match=r"\(M, 3\)"):
+        material_reflectivity(np.ones((2, 4)))
+
+
+def test_any_reflectivity_function_gets_the_same_result_as_the_material_table(make_box_room):
+    # walls of distinct materials: the per-material table and a function of the hits agree
+    room = make_box_room(6.0, 4.0, 3.0)
+    refl = material_reflectivity(np.linspace(0.05, 1.0, 18)[:, None].repeat(3, 1))
+    cfg = RangeCameraConfig.pmd(min_signal=0.02)
+    pose = np.array([1.0, 2.0, 0.3])
+    table = render_range_camera(room, pose, cfg, np.random.default_rng(5), reflectivity=refl)
+    func = render_range_camera(
+        room, pose, cfg, np.random.default_rng(5), reflectivity=lambda h: refl(h) + 0.0
+    )
+    np.testing.assert_array_equal(table, func)
+    assert 0.05 < (table == 0).mean() < 0.95  # the dark materials drop out, the bright do not

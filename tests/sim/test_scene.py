@@ -1,0 +1,99 @@
+"""The ray caster: packed rays, the lean intersect path, per-triangle tables and shadow rays."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from omnideep.classes import SEMANTIC
+from omnideep.sim.scene import Scene, box_part, ray_buffer
+
+FLOOR, CLUTTER = SEMANTIC.index("floor"), SEMANTIC.index("clutter")
+
+
+@pytest.fixture(scope="module")
+def scene() -> Scene:
+    # a floor slab (top at z = 0) and a 1 m cube standing on it at x in [2, 3]
+    return Scene(
+        [
+            box_part((-5, -5, -0.1), (5, 5, 0.0), semantic=FLOOR, object_id=0, material=0),
+            box_part((2, -0.5, 0), (3, 0.5, 1), semantic=CLUTTER, object_id=4, material=3),
+        ],
+        nthreads=1,
+    )
+
+
+def _rays() -> tuple[np.ndarray, np.ndarray]:
+    """From (0, 0, 0.5): +x (the cube's face at 2 m), straight down (the floor at 0.5 m),
+    straight up (nothing), and down-forward at 45 deg (the floor at 0.5 * sqrt 2 m)."""
+    o = np.tile(np.array([[0.0, 0.0, 0.5]], np.float32), (4, 1))
+    s = np.float32(np.sqrt(0.5))
+    d = np.array([[1, 0, 0], [0, 0, -1], [0, 0, 1], [s, 0, -s]], np.float32)
+    return o, d
+
+
+def test_ray_buffer_packs_origin_then_direction_and_rejects_bad_shapes():
+    o, d = _rays()
+    rays = ray_buffer(np.broadcast_to(o[0], o.shape), d)
+    assert rays.shape == (4, 6) and rays.dtype == np.float32 and rays.flags.c_contiguous
+    np.testing.assert_array_equal(rays[:, :3], o)
+    np.testing.assert_array_equal(rays[:, 3:], d)
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        ray_buffer(o, d[:3])
+
+
+def test_intersect_gives_distance_and_triangle_with_a_sentinel_for_misses(scene):
+    o, d = _rays()
+    t, tri = scene.intersect(ray_buffer(o, d))
+    np.testing.assert_allclose(t[[0, 1, 3]], [2.0, 0.5, 0.5 * np.sqrt(2)], rtol=1e-5)
+    assert t[2] == np.inf and tri[2] == scene.num_triangles
+    assert tri.dtype == np.int64
+    assert scene.tri_semantic[tri[0]] == CLUTTER and scene.tri_object[tri[0]] == 4
+    assert scene.tri_semantic[tri[1]] == FLOOR
+    # per-triangle tables read 0 / -1 for the miss sentinel
+    np.testing.assert_array_equal(scene.triangle_normals(tri)[:, 2], 0.0)
+    np.testing.assert_array_equal(scene.triangle_materials(tri), [3, 0, -1, 0])
+    np.testing.assert_allclose(np.abs(scene.triangle_normals(tri)[:, 0]), [1, 0, 0], atol=1e-6)
+
+
+def test_cast_rays_hits_match_the_triangles_and_face_the_rays(scene):
+    o, d = _rays()
+    hits = scene.cast_rays(ray_buffer(o, d))
+    np.testing.assert_array_equal(hits.hit, [True, True, False, True])
+    np.testing.assert_array_equal(hits.semantic, [CLUTTER, FLOOR, SEMANTIC.index("void"), FLOOR])
+    np.testing.assert_array_equal(hits.object_id, [4, 0, -1, 0])
+    np.testing.assert_array_equal(hits.material, [3, 0, -1, 0])
+    np.testing.assert_allclose(
+        hits.normal, [[-1, 0, 0], [0, 0, 1], [0, 0, 0], [0, 0, 1]], atol=1e-6
+    )
+    np.testing.assert_allclose(
+        hits.point[[0, 1, 3]], [[2, 0, 0.5], [0, 0, 0], [0.5, 0, 0]], atol=1e-5
+    )
+    np.testing.assert_array_equal(hits.triangle, scene.intersect(ray_buffer(o, d))[1])
+    # the (origins, directions) entry point gives the same hits
+    again = scene.cast(o, d)
+    for name in ("t", "point", "normal", "semantic", "object_id", "material", "hit", "triangle"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(hits, name), err_msg=name)
+
+
+def test_packed_entry_points_reject_unpacked_rays(scene):
+    o, d = _rays()
+    with pytest.raises(ValueError, match=r"\(N, 6\) float32"):
+        scene.intersect(ray_buffer(o, d).astype(np.float64))
+    with pytest.raises(ValueError, match=r"\(N, 6\) float32"):
+        scene.occluded_segments(ray_buffer(o, d)[:, :3].copy())
+
+
+def test_occlusion_of_segments_and_of_bounded_rays_agree(scene):
+    o, d = _rays()
+    # the cube is 2 m away along +x and the floor 0.5 m below: blocked beyond, free short of it
+    for dist, expected in (
+        ([2.5, 0.6, 3.0, 0.8], [True, True, False, True]),
+        ([1.5, 0.4, 3.0, 0.6], [False, False, False, False]),
+    ):
+        dist = np.asarray(dist, np.float32)
+        np.testing.assert_array_equal(scene.occluded(o, d, dist), expected)
+        seg = ray_buffer(o, d * dist[:, None])
+        np.testing.assert_array_equal(scene.occluded_segments(seg), expected)
+    with pytest.raises(ValueError, match="distances"):
+        scene.occluded(o, d, np.ones(2, np.float32))
