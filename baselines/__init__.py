@@ -1,0 +1,1 @@
+"""The thesis's classical pipelines, kept as baselines: the baseline milestones."""

@@ -1,0 +1,1 @@
+"""Lightning DataModules over the generated shards: the learned-perception milestone."""

@@ -1,0 +1,1 @@
+"""ONNX export of the learned models with their warps: the learned-perception milestone."""

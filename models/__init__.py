@@ -1,0 +1,1 @@
+"""Learned perception models (warp-fronted CNNs and heads): the learned-perception milestone."""

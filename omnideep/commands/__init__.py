@@ -1,0 +1,1 @@
+"""Subcommands of the omnideep console command (see omnideep/cli.py)."""

@@ -1,0 +1,1 @@
+"""Datasets: shards, manifests, generation, inspection and contact sheets."""

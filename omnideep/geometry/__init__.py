@@ -1,0 +1,1 @@
+"""Catadioptric camera models, calibration and warps (docs/CONVENTIONS.md)."""
