@@ -1,3 +1,8 @@
 """omnideep: visual robot navigation with an omnidirectional camera."""
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("omnideep")  # one source of truth: pyproject.toml
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0+unknown"
