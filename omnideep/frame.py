@@ -34,7 +34,8 @@ class Frame:
         omni_range: ``(H, W)`` float32 distance along each pixel's ray, metres; 0 where invalid.
         omni_semantic: ``(H, W)`` uint8 ids of :data:`omnideep.classes.SEMANTIC`, 255 invalid.
         omni_layout: ``(H, W)`` uint8 ids of :data:`omnideep.classes.LAYOUT`, 255 where none.
-        omni_instance: ``(H, W)`` int32 object ids (0 = structure, doors have their own ids).
+        omni_instance: ``(H, W)`` int32 object ids (0 = structure, doors have their own ids,
+            -1 = no surface or outside the mirror annulus).
         omni_valid: ``(H, W)`` bool, the mirror annulus.
         place: id of :data:`omnideep.classes.PLACE` at the robot's position.
         doors: ``(K, 7)`` float32 rows ``(door_id, x, y, yaw, width, opening_rad, state)``,
