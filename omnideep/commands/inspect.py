@@ -32,7 +32,7 @@ def _print_split(name: str, rep: dict[str, Any]) -> None:
         ("doors", "  ".join(f"{k} {v}" for k, v in rep["door_states"].items())),
         ("styles", "  ".join(f"{k} {v} frames" for k, v in rep["styles"].items())),
         ("range", f"mean {rep['range_mean_m']:.2f} m over valid pixels"),
-        ("checksum", rep["checksum"]),
+        ("checksum", rep["checksum"] or "none (the dataset has errors, see below)"),
     ]
     for key, text in rows:
         print(f"  {key:<9} {text}")

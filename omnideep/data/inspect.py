@@ -166,7 +166,8 @@ def inspect_dataset(root: Path) -> dict[str, Any]:
         door_states={n: int(c) for n, c in zip(DOOR_STATE, doors, strict=True)},
         range_mean_m=range_sum / range_n if range_n else 0.0,
         bytes=total_bytes,
-        checksum=checksum,
+        # A checksum of a damaged or incomplete dataset would name data that does not exist.
+        checksum=checksum if not errors else None,
     )
     return report
 

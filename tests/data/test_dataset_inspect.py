@@ -38,6 +38,7 @@ def test_a_corrupted_shard_is_named(copy):
     assert not rep["ok"]
     assert any("shard-00001.npz" in e and "checksum mismatch" in e for e in rep["errors"]), rep["errors"]
     assert not any("shard-00000" in e or "shard-00002" in e for e in rep["errors"])
+    assert rep["checksum"] is None  # no checksum is given for data that is not all there
 
 
 def test_a_missing_shard_is_named(copy):
