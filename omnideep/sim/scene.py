@@ -8,6 +8,17 @@ its rays packed once as ``(N, 6)`` float32 rows (:func:`ray_buffer`,
 :func:`omnideep.sim.omnicam.world_rays`) that Open3D reads in place; :meth:`Scene.intersect`
 is the lean path (distance and triangle id only) for sensors that need little per hit.
 
+**Floor shortcut** of :meth:`Scene.intersect` (``Scene(..., floor_shortcut=True)``, exact):
+the floor triangles (``z = 0``, facing up) are large, overlap much of the ray caster's
+hierarchy and make every cast slower. The scene keeps a second hierarchy without them and a
+raster of where each one lies (:class:`FloorRaster`); a ray is cast there, and its floor hit
+is the analytic point of the ``z = 0`` plane. Where that point lies inside exactly one floor
+triangle (with a margin) the nearer of the two hits is the answer; rays near a floor
+triangle's edge, near a tie between the two, or starting on the floor are cast again through
+the full hierarchy. The triangles are those of the full cast and the distances equal to
+float32 rounding (~1e-6 m): what depth sensors need. :meth:`Scene.cast_rays` (the shaded omni
+camera) always casts the full hierarchy, so that hit points stay the ray caster's to the bit.
+
 World frame: metres, ``z`` up, the floor at ``z = 0`` (docs/CONVENTIONS.md).
 """
 
@@ -15,12 +26,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import open3d as o3d
 
-__all__ = ["MeshPart", "Hits", "Scene", "box_part", "ray_buffer"]
+__all__ = ["MeshPart", "Hits", "Scene", "FloorRaster", "box_part", "ray_buffer"]
 
 _MISS = np.uint32(o3d.t.geometry.RaycastingScene.INVALID_ID)
+
+_FLOOR_CELL = 0.02  # metres per cell of the floor raster
+_FLOOR_MARGIN = 1e-3  # metres: a floor point this close to a triangle edge is cast in full
+_TIE_MARGIN = 1e-3  # metres along the ray: a floor and another hit this close are cast in full
 
 
 @dataclass
@@ -139,15 +155,115 @@ def ray_buffer(origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
     return rays
 
 
+def _open3d_scene(vertices: np.ndarray, triangles: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+    scene = o3d.t.geometry.RaycastingScene()
+    mesh = o3d.t.geometry.TriangleMesh()
+    mesh.vertex.positions = o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32))
+    mesh.triangle.indices = o3d.core.Tensor(np.ascontiguousarray(triangles, np.int32))
+    scene.add_triangles(mesh)
+    return scene
+
+
+class FloorRaster:
+    """Which floor triangle lies under each cell of a grid on the ``z = 0`` plane.
+
+    A cell holds the index of the one floor triangle that contains the whole cell grown by
+    ``margin`` (and that no other floor triangle touches), :attr:`NONE` where no floor triangle
+    comes within ``margin`` of it, and :attr:`UNSURE` otherwise (a triangle edge crosses it,
+    or floor triangles overlap there).
+
+    Args:
+        vertices: ``(T, 3, 2)`` float64 ``(x, y)`` of the floor triangles' corners, metres.
+        ids: ``(T,)`` int64 the triangles' indices in the scene.
+        cell: cell size, metres.
+        margin: metres (see above).
+    """
+
+    NONE = -2
+    UNSURE = -1
+
+    def __init__(self, vertices: np.ndarray, ids: np.ndarray, *, cell: float, margin: float) -> None:
+        v = np.asarray(vertices, np.float64)
+        if v.ndim != 3 or v.shape[1:] != (3, 2) or len(ids) != len(v):
+            raise ValueError(f"FloorRaster needs (T, 3, 2) corners and (T,) ids, got {v.shape}, {np.shape(ids)}")
+        self.cell = float(cell)
+        self.origin = v.reshape(-1, 2).min(axis=0) - 2 * margin - self.cell
+        top = v.reshape(-1, 2).max(axis=0) + 2 * margin + self.cell
+        self.shape = tuple(int(k) for k in np.ceil((top - self.origin) / self.cell))  # (nx, ny)
+        inside = np.zeros(self.shape, np.int32)  # triangles containing the grown cell
+        touch = np.zeros(self.shape, np.int32)  # triangles touching it
+        owner = np.full(self.shape, self.NONE, np.int64)
+        half = self.cell / 2 + margin  # half size of the grown cell
+        for corners, tid in zip(v, ids, strict=True):
+            # Step 1: the cells of the triangle's bounding box and their centres.
+            lo = np.floor((corners.min(axis=0) - margin - self.origin) / self.cell).astype(int)
+            hi = np.floor((corners.max(axis=0) + margin - self.origin) / self.cell).astype(int) + 1
+            ix, iy = np.meshgrid(np.arange(lo[0], hi[0]), np.arange(lo[1], hi[1]), indexing="ij")
+            cx = self.origin[0] + (ix + 0.5) * self.cell
+            cy = self.origin[1] + (iy + 0.5) * self.cell
+            # Step 2: signed distance-like value of the centre to each edge's line (> 0
+            # inside, the triangle wound either way) and the grown cell's reach along it.
+            e1, e2 = corners[1] - corners[0], corners[2] - corners[0]
+            area = e1[0] * e2[1] - e1[1] * e2[0]  # twice the signed area
+            if area == 0:
+                continue
+            sign = np.sign(area)
+            full, cut = np.ones(ix.shape, bool), np.zeros(ix.shape, bool)
+            for k in range(3):
+                a, b = corners[k], corners[(k + 1) % 3]
+                e = b - a
+                length = np.hypot(*e)
+                dist = sign * (e[0] * (cy - a[1]) - e[1] * (cx - a[0])) / length
+                reach = half * (abs(e[0]) + abs(e[1])) / length
+                full &= dist > reach
+                cut |= dist < -reach
+            touched = ~cut  # conservative: may touch (separating-axis test on the 3 edges)
+            inside[ix[full], iy[full]] += 1
+            touch[ix[touched], iy[touched]] += 1
+            owner[ix[full], iy[full]] = tid
+        owner[(touch > 0) & ~((inside == 1) & (touch == 1))] = self.UNSURE
+        self.owner = owner
+        if max(self.shape) >= 32767:
+            raise ValueError(f"FloorRaster: a floor of {self.shape} cells is too large for cv2.remap")
+        self._map = np.ascontiguousarray(owner.T, np.float32)  # rows: y, columns: x
+
+    def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """``(N,)`` int64 floor triangle (or :attr:`NONE` / :attr:`UNSURE`) at float32 points
+        ``(N,)`` (any value off the grid, ``inf`` and ``nan`` included, gives :attr:`NONE`)."""
+        # cv2.remap does the scaling, rounding, bounds and gather in one pass; the map holds
+        # the owners as float32 (exact below 2^24), cell (i, j) at column i, row j; its
+        # nearest-neighbour rounding of (x - origin) / cell - 1/2 gives the floor of it.
+        n = len(x)
+        width = 1024  # remap's maps are 2D, each side below 2^15: rows of 1024 points
+        pad = -(-max(n, 1) // width) * width
+        u = np.full(pad, -1.0, np.float32)  # padding reads off the grid
+        v = np.full(pad, -1.0, np.float32)
+        np.subtract(x, np.float32(self.origin[0] + self.cell / 2), out=u[:n])
+        u[:n] *= np.float32(1.0 / self.cell)
+        np.subtract(y, np.float32(self.origin[1] + self.cell / 2), out=v[:n])
+        v[:n] *= np.float32(1.0 / self.cell)
+        owner = cv2.remap(
+            self._map,
+            u.reshape(-1, width),
+            v.reshape(-1, width),
+            cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=float(self.NONE),
+        )
+        return owner.reshape(-1)[:n].astype(np.int64)
+
+
 class Scene:
     """A static world of triangles with per-triangle attributes, ready for ray casting.
 
     Args:
         parts: the world's mesh parts.
         nthreads: threads Open3D may use per cast (0 = all cores). Benchmarks use 1.
+        floor_shortcut: cast the floor analytically (see the module docstring; the same
+            hits, faster); ``False`` casts every ray through the one full hierarchy.
     """
 
-    def __init__(self, parts: list[MeshPart], *, nthreads: int = 0) -> None:
+    def __init__(self, parts: list[MeshPart], *, nthreads: int = 0, floor_shortcut: bool = True) -> None:
         from omnideep.classes import SEMANTIC
 
         if not parts:
@@ -175,11 +291,26 @@ class Scene:
             np.concatenate([self.tri_normal, np.zeros((1, 3), np.float32)]).T
         )  # (3, T + 1) planar
         self.nthreads = nthreads
-        self._scene = o3d.t.geometry.RaycastingScene()
-        mesh = o3d.t.geometry.TriangleMesh()
-        mesh.vertex.positions = o3d.core.Tensor(self.vertices)
-        mesh.triangle.indices = o3d.core.Tensor(self.triangles)
-        self._scene.add_triangles(mesh)
+        self._scene = _open3d_scene(self.vertices, self.triangles)
+        # The floor shortcut: a hierarchy without the floor triangles (z = 0, facing up)
+        # and the floor raster.
+        self._floor: FloorRaster | None = None
+        corners = self.vertices[self.triangles]
+        floor = (corners[:, :, 2] == 0).all(axis=1) & (self.tri_normal[:, 2] > 0.5)
+        self.floor_shortcut = bool(floor_shortcut and floor.any() and (~floor).any())
+        if self.floor_shortcut:
+            floor_ids = np.flatnonzero(floor)
+            # the floor triangles collapse to a point: never hit, and every other triangle
+            # keeps its index
+            rest = self.triangles.copy()
+            rest[floor_ids] = rest[floor_ids, :1]
+            self._rest = _open3d_scene(self.vertices, rest)
+            self._floor = FloorRaster(
+                corners[floor_ids, :, :2].astype(np.float64),
+                floor_ids,
+                cell=_FLOOR_CELL,
+                margin=_FLOOR_MARGIN,
+            )
 
     @property
     def num_triangles(self) -> int:
@@ -215,12 +346,54 @@ class Scene:
             ``t (N,)`` float32 metres (``inf`` for a miss) and ``triangle (N,)`` int64 (the
             hit triangle's index, :attr:`num_triangles` for a miss).
         """
-        res = self._scene.cast_rays(
-            o3d.core.Tensor.from_numpy(self._check_rays(rays)), nthreads=self.nthreads
-        )
+        rays = self._check_rays(rays)
+        if self._floor is None:
+            return self._cast(self._scene, rays)
+        return self._intersect_floor_shortcut(rays, self._floor)
+
+    def _cast(
+        self, scene: o3d.t.geometry.RaycastingScene, rays: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest hits through one hierarchy (both share the triangle indices)."""
+        res = scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
         triangle = res["primitive_ids"].numpy().astype(np.int64)
         np.minimum(triangle, self.num_triangles, out=triangle)  # the miss id is 2^32 - 1
         return res["t_hit"].numpy(), triangle
+
+    def _intersect_floor_shortcut(
+        self, rays: np.ndarray, floor: FloorRaster
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`intersect` through the hierarchy without the floor plus the analytic floor."""
+        # Step 1: the nearest hit that is not the floor.
+        t, triangle = self._cast(self._rest, rays)
+        # Step 2: where each ray meets z = 0 (t_floor > 0: downward from above, or upward
+        # from below; the floor is hit from either side), and the floor triangle there.
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            t_floor = np.divide(rays[:, 2], rays[:, 5])
+            np.negative(t_floor, out=t_floor)
+            fx = rays[:, 3] * t_floor
+            fx += rays[:, 0]
+            fy = rays[:, 4] * t_floor
+            fy += rays[:, 1]
+        owner = floor.lookup(fx, fy)
+        # Step 3: the floor wins where it is clearly nearer than the other hit and lies
+        # inside one floor triangle; where the floor is unsure, the two are near a tie or the
+        # ray starts on the floor, the ray is cast through the full hierarchy.
+        gap = t_floor - t  # -inf where the other cast missed
+        margin = np.float32(_TIE_MARGIN)
+        on_floor = gap < -margin
+        on_floor &= owner >= 0
+        on_floor &= t_floor > 0
+        redo = gap <= margin
+        redo &= owner != FloorRaster.NONE
+        redo &= t_floor >= 0
+        redo &= ~on_floor
+        np.copyto(t, t_floor, where=on_floor)
+        np.copyto(triangle, owner, where=on_floor)
+        idx = np.flatnonzero(redo)
+        if len(idx):
+            t[idx], triangle[idx] = self._cast(self._scene, np.ascontiguousarray(rays[idx]))
+        return t, triangle
 
     def triangle_normals(self, triangle: np.ndarray) -> np.ndarray:
         """``(3, N)`` float32 planar unit normals of triangles ``(N,)`` (indices as
@@ -233,8 +406,12 @@ class Scene:
         return np.take(self._material, triangle)
 
     def cast_rays(self, rays: np.ndarray) -> Hits:
-        """:meth:`cast` of rays packed as ``(N, 6)`` float32 rows (:func:`ray_buffer`)."""
-        t, triangle = self.intersect(rays)
+        """:meth:`cast` of rays packed as ``(N, 6)`` float32 rows (:func:`ray_buffer`).
+
+        Always through the full hierarchy (never the floor shortcut of :meth:`intersect`):
+        shading reads the hit points, and these are then the ray caster's to the last bit.
+        """
+        t, triangle = self._cast(self._scene, self._check_rays(rays))
         return self.hits(rays, t, triangle)
 
     def hits(self, rays: np.ndarray, t: np.ndarray, triangle: np.ndarray) -> Hits:

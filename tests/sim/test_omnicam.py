@@ -297,3 +297,38 @@ def test_effects_accept_radiance_in_any_memory_layout(geometry):
     c = apply_camera_effects(rows.astype(np.float64), geometry, eff, np.random.default_rng(4))
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(a, c)
+
+
+@pytest.mark.parametrize(
+    ("tiny", "seed", "style", "num_poses"),
+    [(False, 0, "office", 12), (True, 1, "lab", 10), (True, 4, "hospital", 10)],
+)
+def test_floor_shortcut_leaves_every_frame_unchanged(tiny, seed, style, num_poses):
+    """Frames along tours of a default and of tiny buildings, rendered with and without the
+    scene's floor shortcut: the same ground truth, depth and (noise-free) RGB."""
+    from omnideep.sim.building import BuildingConfig, generate_building
+    from omnideep.sim.scene import Scene
+    from omnideep.sim.simulator import (
+        RigConfig,
+        Simulator,
+        TrajectoryConfig,
+        frame_rng,
+        sequence_trajectory,
+    )
+
+    building = generate_building(BuildingConfig.tiny() if tiny else BuildingConfig(), seed=seed, style=style)
+    rig = RigConfig(camera_effects=CameraEffects.ideal())
+    fast = Simulator(building, rig, nthreads=1)
+    full = Simulator(building, rig, nthreads=1)
+    full.scene = Scene(building.parts, nthreads=1, floor_shortcut=False)
+    assert fast.scene.floor_shortcut and not full.scene.floor_shortcut
+    root = np.random.SeedSequence([seed, 7])
+    poses = sequence_trajectory(building, TrajectoryConfig(num_frames=num_poses), seed=root).poses
+    for k, pose in enumerate(poses):
+        a = fast.render(pose, rng=frame_rng(root, k))
+        b = full.render(pose, rng=frame_rng(root, k))
+        for name in ("omni_semantic", "omni_layout", "omni_instance", "omni_valid", "omni_rgb"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"{name} at pose {k}")
+        np.testing.assert_allclose(a.omni_range, b.omni_range, rtol=0, atol=1e-4, err_msg=f"pose {k}")
+        np.testing.assert_allclose(a.rangecam_depth, b.rangecam_depth, rtol=0, atol=1e-4, err_msg=f"pose {k}")
+        np.testing.assert_allclose(a.laser, b.laser, rtol=0, atol=1e-4, err_msg=f"pose {k}")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from omnideep.classes import SEMANTIC
-from omnideep.sim.scene import Scene, box_part, ray_buffer
+from omnideep.sim.scene import FloorRaster, MeshPart, Scene, box_part, ray_buffer
 
 FLOOR, CLUTTER = SEMANTIC.index("floor"), SEMANTIC.index("clutter")
 
@@ -97,3 +97,57 @@ def test_occlusion_of_segments_and_of_bounded_rays_agree(scene):
         np.testing.assert_array_equal(scene.occluded_segments(seg), expected)
     with pytest.raises(ValueError, match="distances"):
         scene.occluded(o, d, np.ones(2, np.float32))
+
+
+def _full_scene(scene: Scene) -> Scene:
+    """The same world cast without the floor shortcut."""
+    parts = [
+        MeshPart(scene.vertices, scene.triangles, semantic=0, object_id=0, material=0)
+    ]
+    return Scene(parts, nthreads=1, floor_shortcut=False)
+
+
+def test_floor_shortcut_gives_the_hits_of_the_full_cast(scene):
+    # rays from heights 0.05..2 m in every direction, many aimed at the cube's foot (ties
+    # of the floor and the cube's faces) and at the slab's edge (outside the floor)
+    assert scene.floor_shortcut
+    full = _full_scene(scene)
+    assert not full.floor_shortcut
+    rng = np.random.default_rng(0)
+    n = 20000
+    o = np.column_stack([rng.uniform(-6, 6, n), rng.uniform(-6, 6, n), rng.uniform(0.05, 2, n)])
+    target = np.column_stack(
+        [
+            np.where(rng.random(n) < 0.5, rng.choice([2.0, 3.0, 5.0, -5.0], n), rng.uniform(-6, 6, n)),
+            rng.uniform(-6, 6, n),
+            np.where(rng.random(n) < 0.8, 0.0, rng.uniform(-1, 3, n)),
+        ]
+    )
+    d = target - o
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    rays = ray_buffer(o.astype(np.float32), d.astype(np.float32))
+    t, tri = scene.intersect(rays)
+    t_ref, tri_ref = full.intersect(rays)
+    np.testing.assert_array_equal(tri, tri_ref)
+    hit = tri_ref < scene.num_triangles
+    np.testing.assert_array_equal(np.isfinite(t), hit)
+    np.testing.assert_allclose(t[hit], t_ref[hit], rtol=0, atol=1e-5)
+    assert (scene.tri_semantic[tri[hit]] == FLOOR).mean() > 0.3  # the floor was exercised
+    # rays that start at or below the floor go through the full cast
+    below = rays.copy()
+    below[:, 2] = -0.05
+    np.testing.assert_array_equal(scene.intersect(below)[1], full.intersect(below)[1])
+
+
+def test_floor_raster_marks_edges_unsure_and_outside_none():
+    # two triangles of the unit square, split along its diagonal
+    corners = np.array([[[0, 0], [1, 0], [1, 1]], [[0, 0], [1, 1], [0, 1]]], np.float64)
+    raster = FloorRaster(corners, np.array([7, 9]), cell=0.05, margin=1e-3)
+    x = np.array([0.9, 0.1, 0.5, 2.0, np.inf, 0.0], np.float32)
+    y = np.array([0.1, 0.9, 0.5, 0.5, 0.0, 0.5], np.float32)
+    np.testing.assert_array_equal(
+        raster.lookup(x, y),
+        [7, 9, FloorRaster.UNSURE, FloorRaster.NONE, FloorRaster.NONE, FloorRaster.UNSURE],
+    )
+    with pytest.raises(ValueError, match=r"\(T, 3, 2\)"):
+        FloorRaster(corners[:, :, :1], np.array([7, 9]), cell=0.05, margin=1e-3)
