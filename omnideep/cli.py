@@ -20,6 +20,7 @@ COMMANDS: tuple[tuple[str, str], ...] = (
     ("generate", "generate a simulated dataset (sharded, resumable, deterministic)"),
     ("inspect", "validate a dataset and print its statistics and checksum"),
     ("preview", "write a contact sheet of simulated frames"),
+    ("labels", "self-supervised labels from depth for a dataset, with a quality report"),
     ("bench", "benchmarks (sim: simulator throughput)"),
 )
 

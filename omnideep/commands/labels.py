@@ -1,0 +1,51 @@
+"""``omnideep labels --data DIR --source rangecam|omnidepth [--out DIR] [--report OUT]``.
+
+Writes self-supervised label shards beside a generated dataset (resumable, atomic,
+checksummed; see omnideep/labels/dataset.py) and a JSON quality report: for ``floor``,
+``vertical`` and ``clutter`` their ``precision``, ``recall`` and ``coverage`` against the
+renderer's ground truth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, required=True, help="a dataset folder (omnideep generate)")
+    parser.add_argument("--source", choices=("rangecam", "omnidepth"), required=True, help="depth source")
+    parser.add_argument("--out", type=Path, default=None, help="label folder (default DATA/labels/SOURCE)")
+    parser.add_argument("--report", type=Path, default=None, help="write the quality report JSON here")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the labeller's own sensor noise")
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from omnideep.data.manifest import ManifestError, read_manifest
+    from omnideep.data.shards import ShardError
+    from omnideep.io import atomic_write_text
+    from omnideep.labels.dataset import label_dataset
+
+    try:
+        total = int(read_manifest(args.data)["counts"]["frames"])
+        with Progress(transient=True) as bar:
+            task = bar.add_task(f"labels ({args.source})", total=total)
+            result = label_dataset(
+                args.data, args.source, out=args.out, seed=args.seed, progress=lambda n: bar.advance(task, n)
+            )
+    except (ValueError, FileNotFoundError, ManifestError, ShardError) as e:
+        print(f"labels: {e}", file=sys.stderr)
+        return 2
+    text = json.dumps(result.report, indent=2) + "\n"
+    if args.report is not None:
+        atomic_write_text(args.report, text)
+    print(text, end="")
+    print(
+        f"labels: {len(result.written)} shard(s) written, {len(result.skipped)} up to date, in {result.out}",
+        file=sys.stderr,
+    )
+    return 0
