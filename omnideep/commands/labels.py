@@ -20,6 +20,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="label folder (default DATA/labels/SOURCE)")
     parser.add_argument("--report", type=Path, default=None, help="write the quality report JSON here")
     parser.add_argument("--seed", type=int, default=0, help="seed of the labeller's own sensor noise")
+    parser.add_argument("--figure", type=Path, default=None, help="write RGB | labels | ground truth rows here (PNG)")
+    parser.add_argument("--figure-frames", type=int, default=6, help="rows of the figure (default 6)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,6 +42,13 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError, ManifestError, ShardError) as e:
         print(f"labels: {e}", file=sys.stderr)
         return 2
+    if args.figure is not None:
+        from omnideep.labels.figure import write_label_figure
+
+        write_label_figure(
+            args.data, result.out, args.figure, frames=args.figure_frames,
+            title=f"{result.report['split']}: labels from {args.source}",
+        )
     text = json.dumps(result.report, indent=2) + "\n"
     if args.report is not None:
         atomic_write_text(args.report, text)
