@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["config_from_dict", "config_to_dict"]
+__all__ = ["config_from_dict", "config_to_dict", "check_fields"]
 
 
 
@@ -147,3 +147,15 @@ def config_to_dict(config: Any) -> dict[str, Any]:
         return v
 
     return plain(config)
+
+
+def check_fields(config: Any, checks: Mapping[str, bool]) -> None:
+    """Raise a ``ValueError`` naming every field of ``config`` whose check is False.
+
+    Args:
+        config: the config dataclass instance (named in the message with its values).
+        checks: field name -> whether its value is valid.
+    """
+    bad = [name for name, ok in checks.items() if not ok]
+    if bad:
+        raise ValueError(f"{type(config).__name__}: invalid value for {bad}: {config}")

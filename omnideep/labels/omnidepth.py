@@ -53,7 +53,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from omnideep.classes import IGNORE, SEMANTIC
-from omnideep.config import config_from_dict
+from omnideep.config import check_fields, config_from_dict
 from omnideep.frame import Frame
 from omnideep.geometry.camera import CameraModel, pixel_grid
 from omnideep.geometry.frames import omni_camera_to_robot
@@ -138,9 +138,7 @@ class OmniDepthConfig:
             "floor_angle_deg": 0 < self.floor_angle_deg < 90,
             "vertical_angle_deg": 0 < self.vertical_angle_deg < 90,
         }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"OmniDepthConfig: invalid value for {bad}: {self}")
+        check_fields(self, checks)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "omnidepth") -> OmniDepthConfig:

@@ -44,7 +44,7 @@ import numpy as np
 from scipy import ndimage
 
 from omnideep.classes import IGNORE, SEMANTIC
-from omnideep.config import config_from_dict
+from omnideep.config import check_fields, config_from_dict
 
 __all__ = [
     "Plane",
@@ -167,9 +167,7 @@ class PlaneConfig:
             "confident_inliers": self.confident_inliers >= 1,
             "unassigned_confidence": 0 <= self.unassigned_confidence <= 1,
         }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"PlaneConfig: invalid value for {bad}: {self}")
+        check_fields(self, checks)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "planes") -> PlaneConfig:

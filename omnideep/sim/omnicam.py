@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from omnideep.classes import IGNORE, SEMANTIC
-from omnideep.config import config_from_dict
+from omnideep.config import check_fields, config_from_dict
 from omnideep.geometry.camera import CameraModel, pixel_grid
 from omnideep.geometry.catadioptric import UnifiedCamera
 from omnideep.geometry.frames import omni_camera_to_robot
@@ -159,9 +159,7 @@ class CameraEffects:
             "gamma": self.gamma > 0,
             "jpeg_quality": 0 <= self.jpeg_quality <= 100,
         }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"CameraEffects: invalid value for {bad}: {self}")
+        check_fields(self, checks)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "camera_effects") -> CameraEffects:

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from scipy import special
 
-from omnideep.config import config_from_dict
+from omnideep.config import check_fields, config_from_dict
 from omnideep.sim.omnicam import random_bytes, tile_order, world_rays
 from omnideep.sim.scene import Hits, Scene
 
@@ -100,9 +100,7 @@ class RangeCameraConfig:
             "max_incidence_deg": 0 < self.max_incidence_deg <= 90,
             "default_reflectivity": 0 <= self.default_reflectivity <= 1,
         }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"RangeCameraConfig: invalid value for {bad}: {self}")
+        check_fields(self, checks)
 
     @classmethod
     def pmd(cls, **overrides: Any) -> RangeCameraConfig:

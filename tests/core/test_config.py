@@ -45,3 +45,18 @@ def test_literal_fields_accept_only_their_values():
     assert config_from_dict(_Kind, {"kind": "rotation"}).kind == "rotation"
     with pytest.raises(ValueError, match=r"kind.*must be one of \['tour', 'rotation'\]"):
         config_from_dict(_Kind, {"kind": "spiral"})
+
+
+@dataclass(frozen=True)
+class _Ranged:
+    a: float = 1.0
+    b: float = 2.0
+
+
+def test_check_fields_names_every_bad_field_and_passes_good_ones():
+    from omnideep.config import check_fields
+
+    cfg = _Ranged(a=-1.0, b=-2.0)
+    check_fields(_Ranged(), {"a": True, "b": True})
+    with pytest.raises(ValueError, match=r"_Ranged: invalid value for \['a', 'b'\]"):
+        check_fields(cfg, {"a": cfg.a > 0, "b": cfg.b > 0})
