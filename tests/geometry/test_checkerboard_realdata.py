@@ -23,7 +23,7 @@ with a wrong unit scales every pose translation by the same factor.
 Run as a script to print the figures for every view and write the docs figure::
 
     .venv/bin/python tests/geometry/test_checkerboard_realdata.py \\
-        --figure docs/figures/checkerboard_rectified_vmr.png
+        --figure out/checkerboard_rectified_vmr.png
 """
 
 from __future__ import annotations
