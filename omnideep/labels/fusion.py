@@ -46,7 +46,8 @@ from omnideep.frame import Frame
 from omnideep.labels.labelset import LabelSet
 from omnideep.labels.projection import omni_range, project_to_omni, splat
 from omnideep.labels.rangecam import class_boundaries, rangecam_points
-from omnideep.labels.registration import compose, invert, refine_relative_poses, transform_points_2d
+from omnideep.labels.registration import refine_relative_poses, transform_points_2d
+from omnideep.sim.robot import pose_between
 
 __all__ = ["FusionConfig", "LabelledCloud", "fuse_views", "fuse_rotation", "accumulate"]
 
@@ -282,7 +283,7 @@ def fuse_rotation(
         raise ValueError("fuse_rotation: need at least one frame, got none")
     poses = _relative_poses(frames, rig, poses)
     clouds = [points_fn(frame, rig) for frame in frames]
-    return fuse_views(clouds, compose(invert(poses[0])[None, :], poses), rig, config)
+    return fuse_views(clouds, pose_between(poses[0], poses), rig, config)
 
 
 def accumulate(
@@ -314,6 +315,6 @@ def accumulate(
     out = []
     for i in range(len(frames)):
         first = max(0, i - cfg.window + 1)
-        in_current = compose(invert(poses[i])[None, :], poses[first : i + 1])
+        in_current = pose_between(poses[i], poses[first : i + 1])
         out.append(fuse_views(clouds[first : i + 1], in_current, rig, cfg))
     return out

@@ -29,14 +29,12 @@ from scipy.spatial import cKDTree
 from omnideep.config import config_from_dict
 from omnideep.frame import Frame
 from omnideep.sim.laser import LaserConfig, laser_azimuths
-from omnideep.sim.robot import wrap_angle
+from omnideep.sim.robot import pose_between, pose_compose
 
 __all__ = [
     "ICPConfig",
     "ICPResult",
     "RelativePoses",
-    "compose",
-    "invert",
     "transform_points_2d",
     "laser_points",
     "icp_2d",
@@ -142,34 +140,6 @@ def _check_pose(pose: np.ndarray, name: str) -> np.ndarray:
     if pose.shape[-1:] != (3,):
         raise ValueError(f"{name} must have shape (..., 3) as (x, y, yaw), got {pose.shape}")
     return pose
-
-
-def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a * b``: the pose of frame ``c`` in ``a``'s parent, given ``b`` = pose of ``c`` in ``a``.
-
-    Args:
-        a, b: ``(..., 3)`` poses ``(x, y, yaw)``.
-    """
-    a, b = _check_pose(a, "a"), _check_pose(b, "b")
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    return np.stack(
-        [
-            a[..., 0] + c * b[..., 0] - s * b[..., 1],
-            a[..., 1] + s * b[..., 0] + c * b[..., 1],
-            wrap_angle(a[..., 2] + b[..., 2]),
-        ],
-        axis=-1,
-    )
-
-
-def invert(a: np.ndarray) -> np.ndarray:
-    """The inverse pose ``a^-1`` of ``(..., 3)`` poses (``compose(a, invert(a)) == 0``)."""
-    a = _check_pose(a, "a")
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    return np.stack(
-        [-c * a[..., 0] - s * a[..., 1], s * a[..., 0] - c * a[..., 1], wrap_angle(-a[..., 2])],
-        axis=-1,
-    )
 
 
 def transform_points_2d(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -330,7 +300,7 @@ def icp_2d(
             delta = _solve_point_to_point(src, dst)
         else:
             delta = _solve_point_to_line(src, dst, normals[idx[keep]])
-        pose = compose(delta, pose)
+        pose = pose_compose(delta, pose)
         # Step 5: stop when the update is small and the gate has reached its final size.
         small_step = (
             math.hypot(delta[0], delta[1]) < cfg.tolerance_translation
@@ -393,7 +363,7 @@ def refine_relative_poses(
     if odo.shape[1:] != (3,):
         raise ValueError(f"frame odometry must be (3,) each, got {odo.shape[1:]}")
     # Step 1: odometry relative to the first frame.
-    odometry = compose(invert(odo[0])[None, :], odo)
+    odometry = pose_between(odo[0], odo)
     scans = [laser_points(f, laser_config) for f in frames]
     poses = np.zeros_like(odometry)
     converged = np.zeros(len(frames), bool)
@@ -402,7 +372,7 @@ def refine_relative_poses(
     rms[0] = 0.0
 
     def accept(result: ICPResult, guess: np.ndarray) -> bool:
-        change = compose(invert(guess), result.pose)
+        change = pose_between(guess, result.pose)
         return (
             result.converged
             and math.hypot(change[0], change[1]) <= max_correction[0]
@@ -411,13 +381,13 @@ def refine_relative_poses(
 
     for k in range(1, len(frames)):
         # Step 2: chain to the previous scan.
-        step = compose(invert(odometry[k - 1]), odometry[k])
+        step = pose_between(odometry[k - 1], odometry[k])
         chained = icp_2d(scans[k], scans[k - 1], step, config=config)
         if accept(chained, step):
-            poses[k] = compose(poses[k - 1], chained.pose)
+            poses[k] = pose_compose(poses[k - 1], chained.pose)
             converged[k], rms[k] = True, chained.rms
         else:
-            poses[k] = compose(poses[k - 1], step)
+            poses[k] = pose_compose(poses[k - 1], step)
         # Step 3: close against the first scan where they overlap.
         closed = icp_2d(scans[k], scans[0], poses[k], config=config)
         if accept(closed, poses[k]):

@@ -12,8 +12,8 @@ from omnideep.classes import IGNORE, LAYOUT, SEMANTIC
 from omnideep.labels.fusion import FusionConfig, accumulate, fuse_rotation, fuse_views
 from omnideep.labels.projection import project_to_omni
 from omnideep.labels.rangecam import rangecam_labels
-from omnideep.labels.registration import compose, invert
 from omnideep.sim.building import BuildingConfig, generate_building
+from omnideep.sim.robot import pose_between
 from omnideep.sim.simulator import RigConfig, simulate_sequence
 from omnideep.sim.trajectory import TrajectoryConfig
 
@@ -140,7 +140,7 @@ def test_accumulate_reprojects_earlier_points_into_the_current_frame(rig):
         config=FusionConfig(radius_px=0.75, window=2),
     )
     assert len(out) == 3
-    in_1 = compose(invert(poses[1]), np.array([2.0, 0.0, 0.0]))  # the mark in frame 1
+    in_1 = pose_between(poses[1], np.array([2.0, 0.0, 0.0]))  # the mark in frame 1
     r, c = _pixel(rig, [in_1[0], in_1[1], 0.0])
     assert out[1].semantic[r, c] == FLOOR
     rows, cols = np.nonzero(out[1].semantic != IGNORE)

@@ -9,15 +9,14 @@ import pytest
 
 from omnideep.labels.registration import (
     ICPConfig,
-    compose,
     icp_2d,
-    invert,
     laser_points,
     refine_relative_poses,
     transform_points_2d,
 )
 from omnideep.sim.building import BuildingConfig, generate_building
 from omnideep.sim.laser import LaserConfig
+from omnideep.sim.robot import pose_between, pose_compose
 from omnideep.sim.simulator import RigConfig, simulate_sequence
 from omnideep.sim.trajectory import TrajectoryConfig
 
@@ -46,11 +45,11 @@ def test_icp_recovers_known_rigid_motion_from_perturbed_guess(method):
     rng = np.random.default_rng(0)
     target = _room_outline()
     true = np.array([0.25, -0.15, math.radians(7.0)])  # pose of the source frame in the target
-    source = transform_points_2d(invert(true), target) + 0.005 * rng.standard_normal(target.shape)
+    source = transform_points_2d(pose_between(true, np.zeros(3)), target) + 0.005 * rng.standard_normal(target.shape)
     source = source[rng.random(len(source)) < 0.7]  # a partial, differently sampled view
-    guess = compose(true, np.array([0.12, -0.09, math.radians(4.0)]))
+    guess = pose_compose(true, np.array([0.12, -0.09, math.radians(4.0)]))
     pose, rms, converged = icp_2d(source, target, guess, config=ICPConfig(method=method))
-    err = compose(invert(true), pose)
+    err = pose_between(true, pose)
     assert converged
     assert math.hypot(err[0], err[1]) < 0.01
     assert abs(math.degrees(err[2])) < 0.5
@@ -71,14 +70,14 @@ def test_icp_rejects_bad_shapes():
         icp_2d(np.zeros((10, 2)), np.zeros((10, 2)), np.zeros(4))
 
 
-def test_compose_and_invert_are_inverse():
+def test_transform_points_2d_follows_pose_composition():
     a = np.array([1.0, -2.0, 0.7])
     b = np.array([0.3, 0.4, -2.5])
-    np.testing.assert_allclose(compose(a, invert(a)), 0.0, atol=1e-12)
-    np.testing.assert_allclose(compose(invert(a), compose(a, b)), b, atol=1e-12)
+    np.testing.assert_allclose(pose_compose(a, pose_between(a, np.zeros(3))), 0.0, atol=1e-12)
+    np.testing.assert_allclose(pose_between(a, pose_compose(a, b)), b, atol=1e-12)
     p = np.array([[0.5, 0.2, 1.0]])
     np.testing.assert_allclose(
-        transform_points_2d(compose(a, b), p), transform_points_2d(a, transform_points_2d(b, p))
+        transform_points_2d(pose_compose(a, b), p), transform_points_2d(a, transform_points_2d(b, p))
     )
 
 
@@ -115,9 +114,9 @@ def test_refine_relative_poses_beats_odometry_on_a_rotation(rotation):
     rig, frames = rotation
     result = refine_relative_poses(frames, rig.laser)
     truth = np.stack([f.pose for f in frames])  # ground truth: test only
-    truth = compose(invert(truth[0])[None, :], truth)
-    odo_err = compose(invert(truth), result.odometry)
-    ref_err = compose(invert(truth), result.poses)
+    truth = pose_between(truth[0], truth)
+    odo_err = pose_between(truth, result.odometry)
+    ref_err = pose_between(truth, result.poses)
     odo_yaw, ref_yaw = np.degrees(np.abs(odo_err[:, 2])), np.degrees(np.abs(ref_err[:, 2]))
     assert result.poses.shape == (len(frames), 3) and np.all(result.poses[0] == 0)
     assert result.converged.mean() > 0.8
