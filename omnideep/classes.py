@@ -2,12 +2,17 @@
 
 Integer ids are stored in shards; names are what reports and configs use. ``IGNORE`` (255)
 marks pixels with no label (outside the mirror annulus, or "unknown" in self-supervised
-labels).
+labels). :func:`layout_from_normals` is the one rule that turns a surface normal into a
+layout class, for the renderer's ground truth and for every label source alike.
 """
 
 from __future__ import annotations
 
-__all__ = ["IGNORE", "SEMANTIC", "LAYOUT", "PLACE", "DOOR_STATE", "FREESPACE"]
+import math
+
+import numpy as np
+
+__all__ = ["IGNORE", "SEMANTIC", "LAYOUT", "PLACE", "DOOR_STATE", "FREESPACE", "layout_from_normals"]
 
 #: Label value of pixels without a class.
 IGNORE = 255
@@ -29,3 +34,28 @@ PLACE = ("room", "corridor", "doorway", "open_space")
 
 #: Door states.
 DOOR_STATE = ("closed", "ajar", "open")
+
+
+def layout_from_normals(normals_world: np.ndarray, yaw: float, hit: np.ndarray) -> np.ndarray:
+    """Layout class ids (:data:`omnideep.classes.LAYOUT`) of surface normals, in the robot frame.
+
+    The normal is turned by ``-yaw`` into the robot frame; its dominant axis gives plane-x
+    (0: facing the robot's forward/backward), plane-y (1: its left/right) or plane-z (2:
+    horizontal surfaces). Rays without a hit get ``IGNORE``.
+
+    Args:
+        normals_world: ``(N, 3)`` unit normals, world frame.
+        yaw: robot yaw, radians.
+        hit: ``(N,)`` bool.
+
+    Returns:
+        ``(N,)`` uint8.
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    n = np.abs(normals_world)
+    # |R(-yaw) n| per axis; z is unchanged by a yaw.
+    ax = np.abs(c * normals_world[:, 0] + s * normals_world[:, 1])
+    ay = np.abs(-s * normals_world[:, 0] + c * normals_world[:, 1])
+    layout = np.where(n[:, 2] >= np.maximum(ax, ay), 2, np.where(ax >= ay, 0, 1)).astype(np.uint8)
+    layout[~hit] = IGNORE
+    return layout

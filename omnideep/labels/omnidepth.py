@@ -30,7 +30,7 @@ layout follow from geometry alone, in named steps:
    furniture); *clutter* where the normal is clearly off the vertical (or on a low vertical
    surface), higher than ``clutter_min_height_m``, in a region of at least ``clutter_min_px``
    pixels that stands out of the walls in depth (:func:`clutter_regions`); the layout is the
-   normal's dominant robot axis (:func:`omnideep.sim.omnicam.layout_from_normals`).
+   normal's dominant robot axis (:func:`omnideep.classes.layout_from_normals`).
    ``IGNORE`` everywhere else: invalid range, outside the camera's annulus, undefined or
    inconsistent normals, normals within ``ambiguous_deg`` beyond the vertical band, low
    non-floor surfaces (creases), small isolated patches.
@@ -52,13 +52,12 @@ import torch
 from scipy import sparse
 from scipy.sparse import csgraph
 
-from omnideep.classes import IGNORE, SEMANTIC
+from omnideep.classes import IGNORE, SEMANTIC, layout_from_normals
 from omnideep.config import check_fields, config_from_dict
 from omnideep.frame import Frame
 from omnideep.geometry.camera import CameraModel, pixel_grid
 from omnideep.geometry.frames import omni_camera_to_robot
 from omnideep.labels.labelset import LabelSet
-from omnideep.sim.omnicam import layout_from_normals
 
 __all__ = [
     "OmniDepthConfig",

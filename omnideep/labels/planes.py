@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from omnideep.classes import IGNORE, SEMANTIC
+from omnideep.classes import IGNORE, SEMANTIC, layout_from_normals
 from omnideep.config import check_fields, config_from_dict
 
 __all__ = [
@@ -393,12 +393,6 @@ class PointLabels:
     plane: np.ndarray
 
 
-def _layout_of_normal(normal: np.ndarray) -> int:
-    """plane-x (0) / plane-y (1) / plane-z (2) by the dominant axis of a robot-frame normal."""
-    a = np.abs(normal)
-    return 2 if a[2] >= max(a[0], a[1]) else (0 if a[0] >= a[1] else 1)
-
-
 def classify_planes(
     planes: list[Plane],
     points: np.ndarray,
@@ -470,7 +464,7 @@ def classify_planes(
         else:
             cls, margin = CLUTTER, 1.0
         semantic[idx] = cls
-        layout[idx] = _layout_of_normal(plane.normal)
+        layout[idx] = layout_from_normals(plane.normal[None, :], 0.0, np.ones(1, bool))[0]
         confidence[idx] = support * margin
         plane_of[idx] = k
     # Points on no plane near the floor or near a plane's inliers: ambiguous, unknown.

@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 import torch
 
-from omnideep.classes import IGNORE, SEMANTIC
+from omnideep.classes import IGNORE, SEMANTIC, layout_from_normals
 from omnideep.config import check_fields, config_from_dict
 from omnideep.geometry.camera import CameraModel, pixel_grid
 from omnideep.geometry.catadioptric import UnifiedCamera
@@ -54,7 +54,6 @@ __all__ = [
     "random_bytes",
     "cast_omni",
     "omni_ground_truth",
-    "layout_from_normals",
     "apply_camera_effects",
     "render_omni",
     "NO_INSTANCE",
@@ -334,31 +333,6 @@ def cast_omni(
     """
     rays = world_rays(pose, geometry.rays_robot, np.array([0.0, 0.0, geometry.camera_height]))
     return scene.cast_rays(rays), rays[:, :3], rays[:, 3:]
-
-
-def layout_from_normals(normals_world: np.ndarray, yaw: float, hit: np.ndarray) -> np.ndarray:
-    """Layout class ids (:data:`omnideep.classes.LAYOUT`) of surface normals, in the robot frame.
-
-    The normal is turned by ``-yaw`` into the robot frame; its dominant axis gives plane-x
-    (0: facing the robot's forward/backward), plane-y (1: its left/right) or plane-z (2:
-    horizontal surfaces). Rays without a hit get ``IGNORE``.
-
-    Args:
-        normals_world: ``(N, 3)`` unit normals, world frame.
-        yaw: robot yaw, radians.
-        hit: ``(N,)`` bool.
-
-    Returns:
-        ``(N,)`` uint8.
-    """
-    c, s = math.cos(yaw), math.sin(yaw)
-    n = np.abs(normals_world)
-    # |R(-yaw) n| per axis; z is unchanged by a yaw.
-    ax = np.abs(c * normals_world[:, 0] + s * normals_world[:, 1])
-    ay = np.abs(-s * normals_world[:, 0] + c * normals_world[:, 1])
-    layout = np.where(n[:, 2] >= np.maximum(ax, ay), 2, np.where(ax >= ay, 0, 1)).astype(np.uint8)
-    layout[~hit] = IGNORE
-    return layout
 
 
 def omni_ground_truth(
