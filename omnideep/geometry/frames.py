@@ -10,11 +10,13 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
+import numpy as np
 import torch
 
-from omnideep.geometry.camera import check_last_dim
+from omnideep.geometry.camera import CameraModel, check_last_dim, pixel_grid
 
 __all__ = [
     "R_CAMERA_FROM_ROBOT",
@@ -22,6 +24,7 @@ __all__ = [
     "omni_camera_to_robot",
     "azimuth_of_pixel",
     "yaw_matrix",
+    "annulus_rays",
 ]
 
 #: Rotation taking robot-frame vectors to omni-camera-frame vectors (a proper rotation).
@@ -66,3 +69,21 @@ def yaw_matrix(yaw: float) -> torch.Tensor:
     """``(3, 3)`` rotation about ``z`` by ``yaw`` radians (counter-clockwise seen from above)."""
     c, s = math.cos(yaw), math.sin(yaw)
     return torch.tensor([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
+
+
+@functools.lru_cache(maxsize=8)
+def annulus_rays(camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+    """Unit rays of every pixel of an omni ``camera`` in the robot frame (cached per camera).
+
+    Returns:
+        ``rays (H, W, 3)`` float32 (zeros where invalid) and ``valid (H, W)`` bool: inside the
+        camera's annulus with a finite ray.
+    """
+    pixels = pixel_grid(camera.height, camera.width, dtype=torch.float64)
+    valid = camera.valid_pixels(pixels)
+    rays = omni_camera_to_robot(camera.unproject(pixels), 0.0).numpy()
+    ok = valid.numpy() & np.isfinite(rays).all(axis=-1)
+    rays = np.where(ok[..., None], rays, 0.0).astype(np.float32)
+    rays.setflags(write=False)
+    ok.setflags(write=False)
+    return rays, ok

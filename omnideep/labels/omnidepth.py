@@ -40,7 +40,6 @@ Only the range image and the rig are read, never the renderer's semantic ground 
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -48,20 +47,18 @@ from typing import Any
 
 import cv2
 import numpy as np
-import torch
 from scipy import sparse
 from scipy.sparse import csgraph
 
 from omnideep.classes import IGNORE, SEMANTIC, layout_from_normals
 from omnideep.config import check_fields, config_from_dict
 from omnideep.frame import Frame
-from omnideep.geometry.camera import CameraModel, pixel_grid
-from omnideep.geometry.frames import omni_camera_to_robot
+from omnideep.geometry.camera import CameraModel
+from omnideep.geometry.frames import annulus_rays
 from omnideep.labels.labelset import LabelSet
 
 __all__ = [
     "OmniDepthConfig",
-    "omni_rays",
     "noisy_range",
     "denoise_range",
     "range_points",
@@ -150,24 +147,6 @@ class OmniDepthConfig:
         return cls(noise_std_m=0.0, noise_rel=0.0)
 
 
-@functools.lru_cache(maxsize=8)
-def omni_rays(camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
-    """Unit rays of every pixel of ``camera`` in the robot frame (cached per camera).
-
-    Returns:
-        ``rays (H, W, 3)`` float32 (zeros where invalid) and ``valid (H, W)`` bool: inside the
-        camera's annulus with a finite ray.
-    """
-    pixels = pixel_grid(camera.height, camera.width, dtype=torch.float64)
-    valid = camera.valid_pixels(pixels)
-    rays = omni_camera_to_robot(camera.unproject(pixels), 0.0).numpy()
-    ok = valid.numpy() & np.isfinite(rays).all(axis=-1)
-    rays = np.where(ok[..., None], rays, 0.0).astype(np.float32)
-    rays.setflags(write=False)
-    ok.setflags(write=False)
-    return rays, ok
-
-
 def noisy_range(
     omni_range: np.ndarray, config: OmniDepthConfig, rng: np.random.Generator | None
 ) -> np.ndarray:
@@ -230,7 +209,7 @@ def range_points(
             f"omni_range must have the camera's shape (H, W) = {(camera.height, camera.width)}, "
             f"got {r.shape}"
         )
-    rays, ok = omni_rays(camera)
+    rays, ok = annulus_rays(camera)
     valid = ok & (r > 0) & np.isfinite(r)
     points = rays * np.where(valid, r, 0.0)[..., None]
     points[..., 2] += np.float32(camera_height)

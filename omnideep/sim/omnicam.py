@@ -33,13 +33,12 @@ from typing import Any
 
 import cv2
 import numpy as np
-import torch
 
 from omnideep.classes import IGNORE, SEMANTIC, layout_from_normals
 from omnideep.config import check_fields, config_from_dict
-from omnideep.geometry.camera import CameraModel, pixel_grid
+from omnideep.geometry.camera import CameraModel
 from omnideep.geometry.catadioptric import UnifiedCamera
-from omnideep.geometry.frames import omni_camera_to_robot
+from omnideep.geometry.frames import annulus_rays
 from omnideep.sim.scene import Hits, Scene
 
 __all__ = [
@@ -229,15 +228,10 @@ def omni_geometry(camera: CameraModel, camera_height: float) -> OmniGeometry:
         raise ValueError(f"camera_height must be > 0 metres, got {camera_height}")
     h, w = camera.height, camera.width
     annulus = camera.annulus
-    pixels = pixel_grid(h, w, dtype=torch.float64)
-    valid = camera.valid_pixels(pixels).numpy()
-    rays_cam = camera.unproject(pixels[torch.from_numpy(valid)])
-    rays_robot = omni_camera_to_robot(rays_cam, 0.0).numpy().astype(np.float32)
-    ok = np.isfinite(rays_robot).all(axis=1)
+    rays, ok = annulus_rays(camera)  # pixels without a ray (beyond the sphere's image) are invalid
+    valid = ok.copy()
     flat = np.flatnonzero(valid.ravel())
-    if not ok.all():  # pixels without a ray (beyond the image of the sphere) are not valid
-        valid.ravel()[flat[~ok]] = False
-        flat, rays_robot = flat[ok], rays_robot[ok]
+    rays_robot = rays.reshape(-1, 3)[flat]
     order = tile_order(flat // w, flat % w)
     flat, rays_robot = flat[order], rays_robot[order]
     v, u = np.mgrid[0:h, 0:w].astype(np.float32)

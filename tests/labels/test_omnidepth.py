@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from omnideep.classes import IGNORE, LAYOUT, SEMANTIC
+from omnideep.geometry.frames import annulus_rays
 from omnideep.labels.omnidepth import (
     OmniDepthConfig,
-    omni_rays,
     omnidepth_labels,
     range_normals,
     range_points,
@@ -27,7 +27,7 @@ NAMES = ("floor", "vertical", "clutter")
 def _plane_range(normal: np.ndarray, offset: float) -> np.ndarray:
     """Exact ranges (up to 10 m, an indoor sensor's reach) of the plane ``normal . p = offset``
     (robot frame) seen from the viewpoint."""
-    rays, ok = omni_rays(CAMERA)
+    rays, ok = annulus_rays(CAMERA)
     origin = np.array([0.0, 0.0, HEIGHT])
     denom = rays @ normal
     with np.errstate(divide="ignore", invalid="ignore"):
