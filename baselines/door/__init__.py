@@ -1,0 +1,1 @@
+"""Classical door detection baseline (thesis 7.5)."""

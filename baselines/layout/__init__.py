@@ -1,0 +1,1 @@
+"""Classical surface-layout baseline (thesis ch. 5)."""

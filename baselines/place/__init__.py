@@ -1,0 +1,1 @@
+"""Classical place-category baselines (thesis ch. 6)."""

@@ -1,0 +1,1 @@
+"""Classical semantic segmentation baseline (thesis ch. 4)."""

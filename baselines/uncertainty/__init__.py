@@ -1,0 +1,1 @@
+"""Fuzzy preference structures of the classical free-space classifiers (thesis ch. 3)."""
