@@ -22,3 +22,20 @@ def realdata() -> Path:
     if not path.is_dir():
         pytest.skip(f"real data folder {path} is absent")
     return path
+
+
+@pytest.fixture(scope="session")
+def tiny_labelled_dataset(repo_root, tmp_path_factory) -> Path:
+    """configs/data/tiny.yaml generated once per session (12 frames: two buildings, sequences of
+    6, shards of 4) and labelled from both depth sources (``labels/rangecam``,
+    ``labels/omnidepth``). Read-only: copy it before changing anything."""
+    from omnideep.data.config import load_config
+    from omnideep.data.generate import generate_dataset
+    from omnideep.labels.dataset import label_dataset
+
+    root = tmp_path_factory.mktemp("tiny-labelled")
+    result = generate_dataset(load_config(repo_root / "configs" / "data" / "tiny.yaml"), root)
+    assert result.complete
+    for source in ("rangecam", "omnidepth"):
+        label_dataset(root, source)
+    return root

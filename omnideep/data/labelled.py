@@ -1,0 +1,153 @@
+"""Frames with their pixel targets from one label source, shard by shard.
+
+One reader for everyone who trains or scores on a dataset (the datamodules, the classical
+baselines, ``omnideep eval``): frames come from ``DATA/shards``; pixel targets come from the
+renderer's ground truth (``groundtruth``) or from the label shards ``omnideep labels`` wrote
+beside the data (``rangecam``, ``omnidepth``, at ``DATA/labels/<source>``). Place and door
+targets always come from the simulator (depth cannot give them).
+
+Targets of one frame (:class:`Targets`), all ``(H, W)`` in the omni image:
+``semantic`` (ids of ``SEMANTIC[:3]``), ``layout`` (ids of ``LAYOUT``), ``freespace`` (ids of
+``FREESPACE``) as uint8 with :data:`~omnideep.classes.IGNORE` where unknown, and
+``confidence`` float32 in ``[0, 1]`` (1 for ground truth on valid pixels).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from omnideep.classes import IGNORE
+from omnideep.data.manifest import read_manifest
+from omnideep.data.shards import read_shard
+from omnideep.frame import Frame
+from omnideep.labels.dataset import read_label_shard
+from omnideep.labels.labelset import freespace_from_semantic
+
+__all__ = ["LabelSource", "LABEL_SOURCES", "Targets", "LabelledDataset", "groundtruth_targets"]
+
+LabelSource = Literal["rangecam", "omnidepth", "groundtruth"]
+#: Where pixel targets can come from.
+LABEL_SOURCES: tuple[str, ...] = ("rangecam", "omnidepth", "groundtruth")
+_NUM_SEMANTIC = 3  # floor / vertical / clutter; ceiling and void are not scored
+
+
+@dataclass
+class Targets:
+    """Pixel targets of one omni frame (see the module docstring)."""
+
+    semantic: np.ndarray
+    layout: np.ndarray
+    freespace: np.ndarray
+    confidence: np.ndarray
+
+
+def groundtruth_targets(frame: Frame) -> Targets:
+    """The renderer's exact labels as :class:`Targets` (ceiling, void and pixels outside the
+    mirror annulus become ``IGNORE``)."""
+    valid = np.asarray(frame.omni_valid, bool)
+    semantic = np.where(frame.omni_semantic < _NUM_SEMANTIC, frame.omni_semantic, IGNORE).astype(np.uint8)
+    semantic[~valid] = IGNORE
+    layout = np.where(valid, frame.omni_layout, IGNORE).astype(np.uint8)
+    return Targets(
+        semantic=semantic,
+        layout=layout,
+        freespace=freespace_from_semantic(semantic),
+        confidence=(valid & (semantic != IGNORE)).astype(np.float32),
+    )
+
+
+def _source_targets(arrays: dict[str, np.ndarray], k: int, valid: np.ndarray) -> Targets:
+    semantic = arrays["semantic"][k].copy()
+    semantic[~valid] = IGNORE
+    layout = arrays["layout"][k].copy()
+    layout[~valid] = IGNORE
+    confidence = np.where(semantic != IGNORE, arrays["confidence"][k], 0.0).astype(np.float32)
+    return Targets(semantic, layout, freespace_from_semantic(semantic), confidence)
+
+
+class LabelledDataset:
+    """A generated dataset read shard by shard with the targets of one label source.
+
+    Args:
+        root: dataset folder (``omnideep generate``), complete.
+        label_source: ``"groundtruth"``, ``"rangecam"`` or ``"omnidepth"``; the latter two need
+            ``omnideep labels --data ROOT --source S`` to have run.
+        max_frames: stop after this many frames (whole sequences are not guaranteed).
+
+    Raises:
+        ValueError: unknown source, incomplete dataset, or missing label shards (the message
+            names the folder and the command that makes them).
+    """
+
+    def __init__(self, root: str | Path, label_source: LabelSource = "groundtruth", *, max_frames: int | None = None) -> None:
+        if label_source not in LABEL_SOURCES:
+            raise ValueError(f"unknown label_source {label_source!r} (known: {list(LABEL_SOURCES)})")
+        self.root = Path(root)
+        self.label_source = label_source
+        self.manifest = read_manifest(self.root)
+        if not self.manifest.get("complete", False):
+            raise ValueError(f"{self.root}: the dataset is incomplete (missing shards {self.manifest.get('missing_shards')})")
+        self.max_frames = max_frames
+        if label_source != "groundtruth":
+            labels = self.label_dir
+            missing = [s["index"] for s in self.manifest["shards"] if not (labels / Path(s["file"]).name).is_file()]
+            if missing:
+                raise ValueError(
+                    f"{labels}: no {label_source} label shards for shards {missing[:5]}"
+                    f"{'...' if len(missing) > 5 else ''}; run `omnideep labels --data {self.root} --source {label_source}`"
+                )
+
+    @property
+    def label_dir(self) -> Path:
+        return self.root / "labels" / self.label_source
+
+    @property
+    def shards(self) -> list[dict]:
+        """Manifest entries of the shards, in order."""
+        return list(self.manifest["shards"])
+
+    def __len__(self) -> int:
+        total = int(self.manifest["counts"]["frames"])
+        return total if self.max_frames is None else min(total, self.max_frames)
+
+    def read(self, shard: dict) -> list[tuple[Frame, Targets]]:
+        """Frames and targets of one shard (an entry of :attr:`shards`)."""
+        frames = read_shard(self.root / shard["file"])
+        if self.label_source == "groundtruth":
+            return [(f, groundtruth_targets(f)) for f in frames]
+        arrays = read_label_shard(self.label_dir / Path(shard["file"]).name)
+        if len(arrays["semantic"]) != len(frames):
+            raise ValueError(
+                f"{self.label_dir / Path(shard['file']).name}: {len(arrays['semantic'])} label frames "
+                f"for {len(frames)} data frames; relabel with `omnideep labels`"
+            )
+        return [(f, _source_targets(arrays, k, np.asarray(f.omni_valid, bool))) for k, f in enumerate(frames)]
+
+    def __iter__(self) -> Iterator[tuple[Frame, Targets]]:
+        """Frames in recording order (sequence by sequence), with their targets."""
+        seen = 0
+        for shard in self.shards:
+            for item in self.read(shard):
+                if self.max_frames is not None and seen >= self.max_frames:
+                    return
+                yield item
+                seen += 1
+
+    def sequences(self) -> Iterator[list[tuple[Frame, Targets]]]:
+        """Consecutive runs of frames of one sequence (``Frame.sequence``), in order: what a
+        method that carries state from frame to frame (as on the robot) consumes."""
+        run: list[tuple[Frame, Targets]] = []
+        for item in self:
+            if run and item[0].sequence != run[-1][0].sequence:
+                yield run
+                run = []
+            run.append(item)
+        if run:
+            yield run
+
+

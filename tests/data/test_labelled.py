@@ -1,0 +1,55 @@
+"""LabelledDataset: frames with targets from each label source."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from omnideep.classes import IGNORE
+from omnideep.data.labelled import LabelledDataset, groundtruth_targets
+
+
+def test_groundtruth_targets_ignore_ceiling_void_and_outside(tiny_labelled_dataset):
+    frame, targets = next(iter(LabelledDataset(tiny_labelled_dataset, "groundtruth")))
+    assert targets.semantic.shape == frame.omni_rgb.shape[:2]
+    assert np.all(targets.semantic[~frame.omni_valid] == IGNORE)
+    assert np.all(targets.semantic[frame.omni_semantic >= 3] == IGNORE)
+    kept = targets.semantic != IGNORE
+    assert np.array_equal(targets.semantic[kept], frame.omni_semantic[kept])
+    assert np.array_equal(targets.freespace[kept], (frame.omni_semantic[kept] == 0).astype(np.uint8))
+    assert np.all(targets.confidence[kept] == 1) and np.all(targets.confidence[~kept] == 0)
+
+
+@pytest.mark.parametrize("source", ["rangecam", "omnidepth"])
+def test_depth_sources_read_their_label_shards(tiny_labelled_dataset, source):
+    data = LabelledDataset(tiny_labelled_dataset, source)
+    items = list(data)
+    assert len(items) == len(data) == 12
+    for frame, t in items:
+        gt = groundtruth_targets(frame)
+        assert np.all(t.semantic[~frame.omni_valid] == IGNORE)
+        assert np.all(t.confidence[t.semantic == IGNORE] == 0)
+        assert (t.semantic != IGNORE).any()
+        assert not np.array_equal(t.semantic, gt.semantic)  # self-supervised, not the renderer's
+
+
+def test_sequences_split_on_sequence_id(tiny_labelled_dataset):
+    runs = list(LabelledDataset(tiny_labelled_dataset, "groundtruth").sequences())
+    assert [len(r) for r in runs] == [6, 6]
+    assert all(len({f.sequence for f, _ in r}) == 1 for r in runs)
+
+
+def test_max_frames(tiny_labelled_dataset):
+    assert len(list(LabelledDataset(tiny_labelled_dataset, "groundtruth", max_frames=5))) == 5
+
+
+def test_missing_labels_name_the_command(tiny_labelled_dataset, tmp_path):
+    copy = tmp_path / "d"
+    shutil.copytree(tiny_labelled_dataset, copy)
+    shutil.rmtree(copy / "labels" / "omnidepth")
+    with pytest.raises(ValueError, match="omnideep labels"):
+        LabelledDataset(copy, "omnidepth")
+    with pytest.raises(ValueError, match="unknown label_source"):
+        LabelledDataset(copy, "lidar")
