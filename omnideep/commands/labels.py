@@ -4,6 +4,10 @@ Writes self-supervised label shards beside a generated dataset (resumable, atomi
 checksummed; see omnideep/labels/dataset.py) and a JSON quality report: for ``floor``,
 ``vertical`` and ``clutter`` their ``precision``, ``recall`` and ``coverage`` against the
 renderer's ground truth.
+
+``--noise-study OUT`` runs the noise study instead (omnideep/labels/noise_study.py): the same
+``--noise-frames`` frames labelled with the sensor noise scaled by each ``--noise-scales``
+factor, and their quality, as JSON.
 """
 
 from __future__ import annotations
@@ -22,6 +26,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the labeller's own sensor noise")
     parser.add_argument("--figure", type=Path, default=None, help="write RGB | labels | ground truth rows here (PNG)")
     parser.add_argument("--figure-frames", type=int, default=6, help="rows of the figure (default 6)")
+    parser.add_argument("--noise-study", type=Path, default=None, metavar="OUT",
+                        help="instead of labelling: label frames at several noise levels, write the quality JSON here")
+    parser.add_argument("--noise-frames", type=int, default=64, help="frames of the noise study (default 64)")
+    parser.add_argument("--noise-scales", type=float, nargs="+", default=[0.0, 1.0, 2.0],
+                        help="noise multipliers of the study (default 0 1 2)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -32,6 +41,8 @@ def run(args: argparse.Namespace) -> int:
     from omnideep.io import atomic_write_text
     from omnideep.labels.dataset import label_dataset
 
+    if args.noise_study is not None:
+        return _noise_study(args)
     try:
         total = int(read_manifest(args.data)["counts"]["frames"])
         with Progress(transient=True) as bar:
@@ -57,4 +68,33 @@ def run(args: argparse.Namespace) -> int:
         f"labels: {len(result.written)} shard(s) written, {len(result.skipped)} up to date, in {result.out}",
         file=sys.stderr,
     )
+    return 0
+
+
+def _noise_study(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from omnideep.data.manifest import ManifestError
+    from omnideep.data.shards import ShardError
+    from omnideep.io import atomic_write_text
+    from omnideep.labels.noise_study import noise_study
+
+    try:
+        with Progress(transient=True) as bar:
+            task = bar.add_task(f"noise study ({args.source})", total=args.noise_frames * len(args.noise_scales))
+            report = noise_study(
+                args.data, args.source, frames=args.noise_frames, scales=args.noise_scales, seed=args.seed,
+                progress=lambda n: bar.advance(task, n),
+            )
+    except (ValueError, FileNotFoundError, ManifestError, ShardError) as e:
+        print(f"labels: {e}", file=sys.stderr)
+        return 2
+    text = json.dumps(report, indent=2) + "\n"
+    atomic_write_text(args.noise_study, text)
+    for row in report["scales"]:
+        sem = row["semantic"]
+        cells = ", ".join(
+            f"{c} P {sem[c]['precision'] or 0:.3f} C {sem[c]['coverage'] or 0:.3f}" for c in ("floor", "vertical", "clutter")
+        )
+        print(f"noise x{row['scale']:g}: {cells}")
     return 0

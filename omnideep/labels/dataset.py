@@ -65,26 +65,33 @@ def read_label_shard(path: Path) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _labeller(source: str, manifest: dict[str, Any], seed: int) -> Callable[[Frame, int, int], LabelSet]:
-    """A function ``(frame, shard, k) -> LabelSet`` for ``source``, built from the dataset's rig."""
+def _labeller(
+    source: str, manifest: dict[str, Any], seed: int
+) -> tuple[Callable[[Frame, int, int], LabelSet], dict[str, Any]]:
+    """A function ``(frame, shard, k) -> LabelSet`` for ``source``, built from the dataset's
+    rig, and the labeller's settings (part of the label shards' digest: changing a setting
+    relabels instead of resuming on stale shards)."""
+    from omnideep.config import config_to_dict
     from omnideep.data.config import DatasetConfig
 
     config = DatasetConfig.from_dict(manifest["config"], source="manifest.json config")
     rig = config.rig
     if source == "rangecam":
-        from omnideep.labels.rangecam import rangecam_labels
+        from omnideep.labels.rangecam import RangecamLabelConfig, rangecam_labels
 
-        return lambda frame, shard, k: rangecam_labels(frame, rig)
+        settings = RangecamLabelConfig()
+        return (lambda frame, shard, k: rangecam_labels(frame, rig, settings)), config_to_dict(settings)
     if source == "omnidepth":
-        from omnideep.labels.omnidepth import omnidepth_labels
+        from omnideep.labels.omnidepth import OmniDepthConfig, omnidepth_labels
 
         camera = rig.camera
+        depth_settings = OmniDepthConfig()
 
         def label(frame: Frame, shard: int, k: int) -> LabelSet:
             rng = np.random.default_rng(np.random.SeedSequence([seed, shard, k]))
-            return omnidepth_labels(frame, camera, rig.camera_height, rng=rng)
+            return omnidepth_labels(frame, camera, rig.camera_height, depth_settings, rng=rng)
 
-        return label
+        return label, config_to_dict(depth_settings)
     raise ValueError(f"unknown label source {source!r} (known: {list(SOURCES)})")
 
 
@@ -179,9 +186,9 @@ def label_dataset(
     if not manifest.get("complete", False):
         raise ValueError(f"{data}: the dataset is incomplete (missing shards {manifest.get('missing_shards')})")
     out = Path(out) if out is not None else data / "labels" / source
-    label_config = {"source": source, "seed": seed, "format_version": FORMAT_VERSION}
+    label, settings = _labeller(source, manifest, seed)
+    label_config = {"source": source, "seed": seed, "format_version": FORMAT_VERSION, "settings": settings}
     entry_digest = digest({"label": label_config, "data_config_digest": manifest["config_digest"]})
-    label = _labeller(source, manifest, seed)
 
     run = LabelRun(out=out)
     semantic_q = LabelQuality(LABEL_CLASSES)

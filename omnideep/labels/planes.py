@@ -116,6 +116,9 @@ class PlaneConfig:
         ignore_floor_band: points on no plane lower than this are left unknown, metres.
         ignore_plane_band: points on no plane within this distance of a plane are left
             unknown (noise outliers of that plane more likely than clutter), metres.
+        clutter_max_range: clutter points farther than this from the sensor (horizontally)
+            are left unknown, metres: beyond it the depth noise lifts parts of the floor
+            into planes and blobs that look like low furniture (0 keeps every one).
         confident_inliers: a plane with this many inliers gets the full confidence (points).
         unassigned_confidence: confidence of the clutter label of points on no plane.
         seed: seed of the RANSAC generator.
@@ -140,6 +143,7 @@ class PlaneConfig:
     behind_min_inliers: int = 300
     ignore_floor_band: float = 0.08
     ignore_plane_band: float = 0.15
+    clutter_max_range: float = 2.0
     confident_inliers: int = 1000
     unassigned_confidence: float = 0.5
     seed: int = 0
@@ -472,6 +476,9 @@ def classify_planes(
     ambiguous = free & (points[:, 2] < config.ignore_floor_band)
     for plane in planes:
         ambiguous |= free & (np.abs(plane.distance(points)) < config.ignore_plane_band)
+    if config.clutter_max_range > 0:
+        far = np.hypot(points[:, 0] - viewpoint[0], points[:, 1] - viewpoint[1]) > config.clutter_max_range
+        ambiguous |= far & (semantic == CLUTTER)
     semantic[ambiguous] = IGNORE
     confidence[ambiguous] = 0.0
     return PointLabels(semantic=semantic, layout=layout, confidence=confidence, plane=plane_of)

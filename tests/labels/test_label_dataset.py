@@ -64,3 +64,20 @@ def test_cli_writes_the_report_for_omnidepth(dataset, tmp_path, capsys):
 def test_an_unknown_source_is_an_error_naming_it(dataset):
     with pytest.raises(ValueError, match="unknown label source 'lidar'"):
         label_dataset(dataset, "lidar")
+
+
+def test_noise_study_cli_scores_each_scale(tiny_labelled_dataset, tmp_path):
+    import json
+
+    from omnideep.cli import main
+
+    out = tmp_path / "noise.json"
+    assert main(["labels", "--data", str(tiny_labelled_dataset), "--source", "rangecam",
+                 "--noise-study", str(out), "--noise-frames", "3", "--noise-scales", "0", "3"]) == 0
+    report = json.loads(out.read_text())
+    assert report["frames"] == 3 and [r["scale"] for r in report["scales"]] == [0.0, 3.0]
+    exact, noisy = (r["semantic"]["floor"] for r in report["scales"])
+    assert exact["coverage"] > 0 and noisy["coverage"] > 0
+    # a perfect sensor returns more floor points (no dropouts) than one with 3x the dropouts
+    assert exact["coverage"] >= noisy["coverage"]
+    assert report["scales"][0]["noise"]["dropout_rate"] == 0.0
