@@ -1,0 +1,121 @@
+"""Settings of the main job (``omnideep run``), read from ``configs/run/*.yaml``."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from omnideep.config import check_fields, config_from_dict
+from omnideep.sim.building import BuildingConfig
+from omnideep.sim.simulator import RigConfig
+
+__all__ = ["RunConfig", "DEFAULT_MISSION", "SHIPPED_MODEL", "load_run_config"]
+
+#: The default mission: corridors, a doorway and a room, in the command language
+#: (:mod:`omnideep.navigation.language`).
+DEFAULT_MISSION = (
+    "follow the corridor and enter the first room on the left, then get out of the room, "
+    "then follow the corridor until the end"
+)
+#: The ONNX perception model shipped with the package (see omnideep/assets/MODEL_CARD.md).
+SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "assets" / "perception-small.onnx"
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One run of the robot in one building.
+
+    Attributes:
+        seed: building seed (the default is no seed of a dataset split: an unseen building).
+        style: appearance style of the building (:data:`omnideep.sim.appearance.STYLES`).
+        building: how the building is drawn.
+        rig: the robot's sensors (must match the perception model's camera).
+        perception: ``onnx`` (the shipped or given model) or ``groundtruth`` (the renderer's
+            labels: for testing the loop apart from the models).
+        model: ONNX file; ``None`` takes :data:`SHIPPED_MODEL`.
+        threads: onnxruntime intra-op threads.
+        mission: the mission sentence.
+        rate_hz: frame rate of the loop (the simulated robot's clock), Hz.
+        max_steps: mission frames at most.
+        birdseye_size: ``(rows, cols)`` of the local bird's-eye grid, cells.
+        birdseye_resolution: metres per local cell.
+        map_resolution: metres per map cell.
+        particles: Monte Carlo localisation particles.
+        localisation_steps: frames of the global-localisation drive.
+        localisation_speed: forward speed of that drive, m/s.
+        converged_within: the estimate counts as converged once within this distance of the
+            true pose (metres) for ``converged_frames`` frames in a row.
+        converged_frames: see ``converged_within``.
+        mcap_image_every: log every n-th omni image to the MCAP file (poses every frame).
+        faults: fault injection for tests and demos: ``drop_frames`` (frame indices whose
+            camera image is lost), ``odometry_spike`` (frame index with a jump), ``close_door``
+            (frame index at which the nearest open door shuts: the world changes under the map).
+    """
+
+    seed: int = 4242
+    style: str = "office"
+    building: BuildingConfig = field(default_factory=BuildingConfig)
+    rig: RigConfig = field(default_factory=RigConfig)
+    perception: Literal["onnx", "groundtruth"] = "onnx"
+    model: str | None = None
+    threads: int = 1
+    mission: str = DEFAULT_MISSION
+    rate_hz: float = 5.0
+    max_steps: int = 1500
+    birdseye_size: tuple[int, int] = (120, 120)
+    birdseye_resolution: float = 0.05
+    map_resolution: float = 0.05
+    particles: int = 1500
+    localisation_steps: int = 150
+    localisation_speed: float = 0.35
+    converged_within: float = 0.5
+    converged_frames: int = 5
+    mcap_image_every: int = 5
+    faults: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            {
+                "perception": self.perception in ("onnx", "groundtruth"),
+                "rate_hz": self.rate_hz > 0,
+                "max_steps": self.max_steps >= 1,
+                "birdseye_resolution": self.birdseye_resolution > 0,
+                "map_resolution": self.map_resolution > 0,
+                "particles": self.particles >= 10,
+                "localisation_steps": self.localisation_steps >= 0,
+                "threads": self.threads >= 1,
+                "mcap_image_every": self.mcap_image_every >= 1,
+            },
+        )
+        unknown = sorted(set(self.faults) - {"drop_frames", "odometry_spike", "close_door"})
+        if unknown:
+            raise ValueError(f"RunConfig.faults: unknown fault(s) {unknown} (known: drop_frames, odometry_spike, close_door)")
+
+    @property
+    def model_path(self) -> Path:
+        return Path(self.model) if self.model else SHIPPED_MODEL
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "run config") -> RunConfig:
+        """Build from a mapping; unknown fields raise a ``ValueError`` naming them."""
+        return config_from_dict(cls, data, source=source)
+
+
+def load_run_config(path: str | Path | None, **overrides: Any) -> RunConfig:
+    """Read a run config YAML (``None``: the defaults) and apply keyword overrides."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"{path}: no such run config")
+        loaded = yaml.safe_load(path.read_text()) or {}
+        if not isinstance(loaded, dict):
+            raise ValueError(f"{path}: a run config is a mapping, got {type(loaded).__name__}")
+        data.update(loaded)
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return RunConfig.from_dict(data, source=str(path or "run config"))

@@ -1,0 +1,99 @@
+"""The main job end to end on a tiny building (ground-truth perception: the loop, not the models)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from omnideep.runtime.config import RunConfig, load_run_config
+from omnideep.sim.building import BuildingConfig
+
+
+def _tiny(**overrides) -> RunConfig:
+    base = dict(
+        seed=3,
+        building=BuildingConfig.tiny(),
+        perception="groundtruth",
+        mission="follow the corridor until the end",
+        max_steps=40,
+        localisation_steps=12,
+        particles=300,
+        mcap_image_every=10,
+    )
+    base.update(overrides)
+    return RunConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    from omnideep.runtime.job import run_job
+
+    out = tmp_path_factory.mktemp("run")
+    return out, run_job(_tiny(), out)
+
+
+def test_metrics_have_every_field_the_issue_names(tiny_run):
+    out, metrics = tiny_run
+    on_disk = json.loads((out / "metrics.json").read_text())
+    for key in ("mission_success", "collisions", "map_iou", "laser_map_iou", "semantic_map_accuracy",
+                "loc_converged_after_m", "loc_rmse_m", "loop_hz"):
+        assert key in on_disk
+    assert 0.0 <= metrics["mission_success"] <= 1.0
+    assert metrics["steps"] >= 1 and metrics["distance_m"] > 0.3  # it drove
+    assert 0.0 < metrics["map_iou"] <= 1.0
+    assert metrics["loop_hz"] > 0
+
+
+def test_nav2_map_and_mcap_load(tiny_run):
+    import cv2
+
+    from omnideep.mapping.mcap_log import read_mcap
+
+    out, _ = tiny_run
+    meta = yaml.safe_load((out / "map.yaml").read_text())
+    for key in ("image", "resolution", "origin", "occupied_thresh", "free_thresh", "negate"):
+        assert key in meta
+    image = cv2.imread(str(out / meta["image"]), cv2.IMREAD_UNCHANGED)
+    assert image is not None and image.ndim == 2
+    topics = read_mcap(out / "run.mcap")
+    for topic in ("/camera/omni", "/pose", "/odom", "/cmd", "/map"):
+        assert topic in topics and len(topics[topic]) >= 1
+
+
+def test_dropped_frames_stop_the_robot(tmp_path):
+    from omnideep.runtime.job import run_job
+
+    metrics = run_job(_tiny(max_steps=12, localisation_steps=0, faults={"drop_frames": [4, 5]}), tmp_path)
+    assert [e["step"] for e in metrics["events"] if e.get("fault") == "dropped_frame"] == [4, 5]
+    stops = [e for e in metrics["events"] if e.get("status") == "stopped"]
+    assert stops and all(e["step"] in (4, 5) for e in stops)
+
+
+def test_run_config_rejects_unknown_fields_and_faults(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("seed: 1\nparticle: 10\n")
+    with pytest.raises(ValueError, match="particle"):
+        load_run_config(bad)
+    with pytest.raises(ValueError, match="unknown fault"):
+        RunConfig(faults={"earthquake": 3})
+
+
+def test_repository_default_config_loads(repo_root):
+    config = load_run_config(repo_root / "configs" / "run" / "default.yaml")
+    from omnideep.navigation.language import parse_mission
+
+    assert len(parse_mission(config.mission)) >= 3
+    assert config.particles == 1500
+
+
+def test_start_pose_is_free_and_faces_along_the_corridor():
+    from omnideep.runtime.loop import start_pose
+    from omnideep.sim.building import generate_building
+
+    b = generate_building(BuildingConfig.tiny(), seed=3, style="office")
+    pose = start_pose(b, np.random.default_rng(0))
+    assert b.is_free(pose[None, :2], 0.26)[0]
+    assert b.place_at(pose[None, :2])[0] == 1  # corridor
