@@ -24,6 +24,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="label folder (default DATA/labels/SOURCE)")
     parser.add_argument("--report", type=Path, default=None, help="write the quality report JSON here")
     parser.add_argument("--seed", type=int, default=0, help="seed of the labeller's own sensor noise")
+    parser.add_argument("--first-shards", type=int, default=None, metavar="N",
+                        help="label only the first N shards (a training subset)")
     parser.add_argument("--figure", type=Path, default=None, help="write RGB | labels | ground truth rows here (PNG)")
     parser.add_argument("--figure-frames", type=int, default=6, help="rows of the figure (default 6)")
     parser.add_argument("--noise-study", type=Path, default=None, metavar="OUT",
@@ -44,11 +46,13 @@ def run(args: argparse.Namespace) -> int:
     if args.noise_study is not None:
         return _noise_study(args)
     try:
-        total = int(read_manifest(args.data)["counts"]["frames"])
+        shards = read_manifest(args.data)["shards"][: args.first_shards]
+        total = sum(int(s["frames"]) for s in shards)
         with Progress(transient=True) as bar:
             task = bar.add_task(f"labels ({args.source})", total=total)
             result = label_dataset(
-                args.data, args.source, out=args.out, seed=args.seed, progress=lambda n: bar.advance(task, n)
+                args.data, args.source, out=args.out, seed=args.seed, first_shards=args.first_shards,
+                progress=lambda n: bar.advance(task, n),
             )
     except (ValueError, FileNotFoundError, ManifestError, ShardError) as e:
         print(f"labels: {e}", file=sys.stderr)

@@ -95,7 +95,7 @@ class LabelledDataset:
         self.max_frames = max_frames
         if label_source != "groundtruth":
             labels = self.label_dir
-            missing = [s["index"] for s in self.manifest["shards"] if not (labels / Path(s["file"]).name).is_file()]
+            missing = [s["index"] for s in self.shards if not (labels / Path(s["file"]).name).is_file()]
             if missing:
                 raise ValueError(
                     f"{labels}: no {label_source} label shards for shards {missing[:5]}"
@@ -108,8 +108,18 @@ class LabelledDataset:
 
     @property
     def shards(self) -> list[dict]:
-        """Manifest entries of the shards, in order."""
-        return list(self.manifest["shards"])
+        """Manifest entries of the shards read, in order (those holding the first
+        ``max_frames`` frames)."""
+        shards = list(self.manifest["shards"])
+        if self.max_frames is None:
+            return shards
+        out, seen = [], 0
+        for s in shards:
+            if seen >= self.max_frames:
+                break
+            out.append(s)
+            seen += int(s["frames"])
+        return out
 
     def __len__(self) -> int:
         total = int(self.manifest["counts"]["frames"])

@@ -106,10 +106,10 @@ class LabelRun:
 
 
 def _frames_with_labels(
-    data: Path, out: Path, manifest: dict[str, Any], entry_digest: str, label: Callable, run: LabelRun,
+    data: Path, out: Path, shards: list[dict[str, Any]], entry_digest: str, label: Callable, run: LabelRun,
     progress: Callable[[int], None] | None,
 ) -> Iterator[tuple[Frame, LabelSet]]:
-    for shard in manifest["shards"]:
+    for shard in shards:
         index = shard["index"]
         frames = read_shard(data / shard["file"])
         path, entry_path = label_shard_path(out, index), _entry_path(out, index)
@@ -161,6 +161,7 @@ def label_dataset(
     *,
     out: Path | None = None,
     seed: int = 0,
+    first_shards: int | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> LabelRun:
     """Label every frame of the dataset at ``data`` from ``source`` and score the labels.
@@ -170,6 +171,9 @@ def label_dataset(
         source: ``"rangecam"`` or ``"omnidepth"``.
         out: folder for the label shards (default ``data/labels/<source>``).
         seed: seed of the labeller's own noise (the omni-depth sensor's).
+        first_shards: label (and score) only the first this many shards (a training subset;
+            readers such as :class:`omnideep.data.labelled.LabelledDataset` with
+            ``max_frames`` within them work on it).
         progress: called with the number of frames after each shard.
 
     Returns:
@@ -187,6 +191,11 @@ def label_dataset(
         raise ValueError(f"{data}: the dataset is incomplete (missing shards {manifest.get('missing_shards')})")
     out = Path(out) if out is not None else data / "labels" / source
     label, settings = _labeller(source, manifest, seed)
+    shards = list(manifest["shards"])
+    if first_shards is not None:
+        if first_shards < 1:
+            raise ValueError(f"first_shards must be >= 1, got {first_shards}")
+        shards = shards[:first_shards]
     label_config = {"source": source, "seed": seed, "format_version": FORMAT_VERSION, "settings": settings}
     entry_digest = digest({"label": label_config, "data_config_digest": manifest["config_digest"]})
 
@@ -194,7 +203,7 @@ def label_dataset(
     semantic_q = LabelQuality(LABEL_CLASSES)
     layout_q = LabelQuality(LAYOUT)
     free_counts = np.zeros((2, 2), np.int64)
-    for frame, lab in _frames_with_labels(data, out, manifest, entry_digest, label, run, progress):
+    for frame, lab in _frames_with_labels(data, out, shards, entry_digest, label, run, progress):
         valid = frame.omni_valid
         gt_sem = np.where(frame.omni_semantic < len(LABEL_CLASSES), frame.omni_semantic, IGNORE).astype(np.uint8)
         semantic_q.update(lab.semantic, gt_sem, valid)
@@ -207,7 +216,7 @@ def label_dataset(
         "dataset": str(data),
         "split": manifest["split"],
         "dataset_checksum": manifest["checksum"],
-        "frames": int(manifest["counts"]["frames"]),
+        "frames": int(sum(int(x["frames"]) for x in shards)),
         "semantic": semantic_q.result(),
         "layout": layout_q.result(),
         "freespace": freespace_rates_from_confusion(free_counts),
@@ -221,7 +230,7 @@ def label_dataset(
                 "label": label_config,
                 "config_digest": entry_digest,
                 "dataset_checksum": manifest["checksum"],
-                "shards": [json.loads(_entry_path(out, s["index"]).read_text()) for s in manifest["shards"]],
+                "shards": [json.loads(_entry_path(out, x["index"]).read_text()) for x in shards],
             },
             indent=2,
             sort_keys=True,

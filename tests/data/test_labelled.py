@@ -53,3 +53,16 @@ def test_missing_labels_name_the_command(tiny_labelled_dataset, tmp_path):
         LabelledDataset(copy, "omnidepth")
     with pytest.raises(ValueError, match="unknown label_source"):
         LabelledDataset(copy, "lidar")
+
+
+def test_a_labelled_subset_reads_with_max_frames(tiny_labelled_dataset, tmp_path):
+    from omnideep.labels.dataset import label_dataset
+
+    copy = tmp_path / "d"
+    shutil.copytree(tiny_labelled_dataset, copy)
+    shutil.rmtree(copy / "labels" / "rangecam")
+    run = label_dataset(copy, "rangecam", first_shards=2)
+    assert run.written == [0, 1] and run.report["frames"] == 8
+    assert len(list(LabelledDataset(copy, "rangecam", max_frames=8))) == 8
+    with pytest.raises(ValueError, match=r"shards \[2\]"):
+        LabelledDataset(copy, "rangecam", max_frames=9)
