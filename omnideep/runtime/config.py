@@ -52,8 +52,8 @@ class RunConfig:
         converged_frames: see ``converged_within``.
         mcap_image_every: log every n-th omni image to the MCAP file (poses every frame).
         faults: fault injection for tests and demos: ``drop_frames`` (frame indices whose
-            camera image is lost), ``odometry_spike`` (frame index with a jump), ``close_door``
-            (frame index at which the nearest open door shuts: the world changes under the map).
+            camera image is lost) and ``odometry_spike`` (a frame index whose odometry jumps
+            by 1 m).
     """
 
     seed: int = 4242
@@ -92,9 +92,9 @@ class RunConfig:
                 "mcap_image_every": self.mcap_image_every >= 1,
             },
         )
-        unknown = sorted(set(self.faults) - {"drop_frames", "odometry_spike", "close_door"})
+        unknown = sorted(set(self.faults) - {"drop_frames", "odometry_spike"})
         if unknown:
-            raise ValueError(f"RunConfig.faults: unknown fault(s) {unknown} (known: drop_frames, odometry_spike, close_door)")
+            raise ValueError(f"RunConfig.faults: unknown fault(s) {unknown} (known: drop_frames, odometry_spike)")
 
     @property
     def model_path(self) -> Path:

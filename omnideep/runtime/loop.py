@@ -166,9 +166,8 @@ def run_mission(
         max_steps: frames at most.
         log: an :class:`omnideep.mapping.mcap_log.McapLog` or None.
         image_every: log every n-th omni image.
-        faults: ``drop_frames`` (frame indices without a camera image), ``odometry_spike``
-            (a frame index whose odometry jumps by 1 m), ``close_door`` (a frame index at
-            which the building's nearest open door closes in the percepts' world).
+        faults: ``drop_frames`` (frame indices without a camera image) and
+            ``odometry_spike`` (a frame index whose odometry jumps by 1 m).
         progress: called with ``(step, status line)`` each frame.
     """
     faults = faults or {}

@@ -97,3 +97,12 @@ def test_start_pose_is_free_and_faces_along_the_corridor():
     pose = start_pose(b, np.random.default_rng(0))
     assert b.is_free(pose[None, :2], 0.26)[0]
     assert b.place_at(pose[None, :2])[0] == 1  # corridor
+
+
+def test_odometry_spike_is_reported_and_the_robot_stops(tmp_path):
+    from omnideep.runtime.job import run_job
+
+    metrics = run_job(_tiny(max_steps=10, localisation_steps=0, faults={"odometry_spike": 5}), tmp_path)
+    assert any(e.get("fault") == "odometry_spike" and e["step"] == 5 for e in metrics["events"])
+    stops = [e for e in metrics["events"] if e.get("status") == "stopped"]
+    assert stops and "odometry" in stops[0]["message"] and stops[0]["step"] in (5, 6)
