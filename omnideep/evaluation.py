@@ -56,21 +56,10 @@ def _iou_table(m: np.ndarray, names: Sequence[str]) -> dict[str, Any]:
 
 
 def _rejection_curve(errors: np.ndarray, scores: np.ndarray, rates: Sequence[float]) -> dict[str, Any]:
-    order = np.argsort(-scores, kind="stable")  # most doubtful first
-    err = errors[order].astype(np.float64)
-    n = len(err)
-    kept_err = np.cumsum(err[::-1])[::-1]  # errors among samples order[k:]
-    out: dict[str, Any] = {}
-    for r in rates:
-        k = min(int(round(r * n)), n - 1) if n else 0
-        out[f"error_at_{r:g}"] = None if n == 0 else float(kept_err[k] / (n - k))
-    if n:
-        coverage = np.arange(n, 0, -1) / n
-        risk = kept_err / np.arange(n, 0, -1)
-        out["aurc"] = float(np.trapezoid(risk[::-1], coverage[::-1]))
-    else:
-        out["aurc"] = None
-    return out
+    from omnideep.fuzzy.rejection import aurc, error_at_rejection
+
+    table = error_at_rejection(errors, scores, rates)
+    return {**{f"error_at_{r:g}": float(table[r]) for r in rates}, "aurc": aurc(errors, scores)}
 
 
 class Scorer:
