@@ -31,7 +31,7 @@ from omnideep.classes import IGNORE
 from omnideep.config import config_from_dict
 from omnideep.frame import Frame
 from omnideep.labels.labelset import LabelSet
-from omnideep.labels.planes import PlaneConfig, classify_planes, fit_planes
+from omnideep.labels.planes import CLUTTER, PlaneConfig, classify_planes, fit_planes
 from omnideep.labels.pointcloud import depth_to_points
 from omnideep.labels.projection import omni_range, project_to_omni, splat
 
@@ -65,6 +65,9 @@ class RangecamLabelConfig:
         boundary_at_no_evidence: the edge of the range camera's evidence counts as a class
             boundary too (where a surface's points stop, e.g. a wall base whose wall is
             out of view, or a floor edge hidden from the omni camera).
+        clutter_min_px: clutter regions (8-connected, after the boundaries are cut) smaller
+            than this many omni pixels are left unknown: isolated blobs are mostly a wall's
+            or the floor's stray points (0 keeps them).
     """
 
     stride: int = 2
@@ -74,6 +77,7 @@ class RangecamLabelConfig:
     range_tolerance_rel: float = 0.05
     boundary_px: int = 1
     boundary_at_no_evidence: bool = True
+    clutter_min_px: int = 16
 
     def __post_init__(self) -> None:
         bad = [
@@ -84,6 +88,7 @@ class RangecamLabelConfig:
                 "range_tolerance": self.range_tolerance >= 0,
                 "range_tolerance_rel": self.range_tolerance_rel >= 0,
                 "boundary_px": self.boundary_px >= 0,
+                "clutter_min_px": self.clutter_min_px >= 0,
             }.items()
             if not ok
         ]
@@ -207,6 +212,12 @@ def labelled_points_to_omni(
         edges = class_boundaries(semantic, config.boundary_px, unknown=unknown)
         semantic[edges] = IGNORE
     semantic[np.isin(semantic, (_NO_POINT, _AMBIGUOUS_PLANE))] = IGNORE
+    if config.clutter_min_px > 0:
+        clutter = semantic == CLUTTER
+        regions, count = ndimage.label(clutter, structure=np.ones((3, 3), bool))
+        if count:
+            sizes = np.bincount(regions.ravel(), minlength=count + 1)
+            semantic[clutter & (sizes[regions] < config.clutter_min_px)] = IGNORE
     layout[semantic == IGNORE] = IGNORE
     conf[semantic == IGNORE] = 0.0
     return LabelSet(semantic=semantic, layout=layout, confidence=conf.astype(np.float32))
