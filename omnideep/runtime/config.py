@@ -50,6 +50,8 @@ class RunConfig:
         converged_within: the estimate counts as converged once within this distance of the
             true pose (metres) for ``converged_frames`` frames in a row.
         converged_frames: see ``converged_within``.
+        kidnap_at: frame of the localisation drive at which the robot is carried to a random
+            pose without its odometry noticing (the kidnapped-robot trial); None: no kidnap.
         mcap_image_every: log every n-th omni image to the MCAP file (poses every frame).
         faults: fault injection for tests and demos: ``drop_frames`` (frame indices whose
             camera image is lost) and ``odometry_spike`` (a frame index whose odometry jumps
@@ -74,6 +76,7 @@ class RunConfig:
     localisation_speed: float = 0.35
     converged_within: float = 0.5
     converged_frames: int = 5
+    kidnap_at: int | None = None
     mcap_image_every: int = 5
     faults: dict[str, Any] = field(default_factory=dict)
 

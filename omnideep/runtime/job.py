@@ -137,7 +137,7 @@ def run_job(
             start=start_pose_random(world), rig=config.rig, rate_hz=config.rate_hz,
             steps=config.localisation_steps, speed=config.localisation_speed,
             converged_within=config.converged_within, converged_frames=config.converged_frames,
-            progress=tick("localisation", config.localisation_steps),
+            kidnap_at=config.kidnap_at, progress=tick("localisation", config.localisation_steps),
         )
         for k, (truth, est) in enumerate(zip(loc.truth, loc.estimates, strict=True)):
             t = (mission.steps + k) / config.rate_hz
@@ -191,6 +191,7 @@ def run_job(
         "loop_ms": step_ms,
         "stage_ms": {k: _stats(v) for k, v in mission.stage_ms.items()},
         "mcl_update_ms": _stats(loc.update_ms),
+        "loc_kidnapped": loc.kidnapped,
         "particles": config.particles,
         "steps": mission.steps,
         "distance_m": mission.distance_m,

@@ -106,3 +106,20 @@ def test_odometry_spike_is_reported_and_the_robot_stops(tmp_path):
     assert any(e.get("fault") == "odometry_spike" and e["step"] == 5 for e in metrics["events"])
     stops = [e for e in metrics["events"] if e.get("status") == "stopped"]
     assert stops and "odometry" in stops[0]["message"] and stops[0]["step"] in (5, 6)
+
+
+def test_summary_compares_each_figure_with_its_target():
+    from omnideep.runtime.benchmark import summarise
+
+    def run(success, loc, kid=None):
+        return {"mission_success": success, "collisions": 0, "map_iou": 0.9, "laser_map_iou": 0.8,
+                "semantic_map_accuracy": 0.7, "loc_converged_after_m": loc, "loc_rmse_m": 0.1,
+                "loc_kidnapped": kid, "loop_hz": 12.0, "mcl_update_ms": {"median": 8.0}}
+
+    s = summarise([run(1.0, 3.0), run(0.5, None, {"recovered": True}), run(1.0, 7.0, {"recovered": False})])
+    assert s["buildings"] == 3 and s["kidnap_trials"] == 2
+    assert s["figures"]["mission_success"] == pytest.approx(2.5 / 3)
+    assert s["figures"]["loc_converged_within_5m_fraction"] == pytest.approx(1 / 3)
+    assert s["targets"]["mission_success"]["met"] is False
+    assert s["targets"]["map_iou"]["met"] is True and s["targets"]["collisions"]["met"] is True
+    assert s["targets"]["kidnap_recovered_fraction"]["value"] == 0.5
