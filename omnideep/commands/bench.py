@@ -1,4 +1,7 @@
-"""``omnideep bench sim [--json OUT]``: simulator throughput on one core.
+"""``omnideep bench sim|onnx``: simulator throughput on one core; exported-model latency.
+
+``onnx MODEL [--threads N ...] [--json OUT]`` times an exported perception model with
+onnxruntime (median ms per frame at 1 and 2 threads by default, :func:`bench_onnx`).
 
 ``sim`` renders the default rig (256x256 omni frame with every ground-truth channel, the
 range camera, laser and sonar) along a tour of a default building, with every library held
@@ -26,6 +29,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     sim.add_argument("--frames", type=int, default=20, help="frames per repeat (default 20)")
     sim.add_argument("--repeats", type=int, default=5, help="timed repeats (default 5); the median is reported")
     sim.add_argument("--seed", type=int, default=0, help="building and trajectory seed")
+    onnx = sub.add_parser(
+        "onnx", help="median latency of an exported model (onnxruntime, CPU)", description=bench_onnx.__doc__.splitlines()[0]
+    )
+    onnx.add_argument("model", type=Path, metavar="MODEL", help="an .onnx file from omnideep export")
+    onnx.add_argument(
+        "--threads", type=int, nargs="+", default=[1, 2], metavar="N", help="onnxruntime thread counts (default 1 2)"
+    )
+    onnx.add_argument("--runs", type=int, default=50, help="timed runs per thread count (default 50)")
+    onnx.add_argument("--warmup", type=int, default=5, help="untimed runs first (default 5)")
+    onnx.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the result as JSON")
 
 
 def cpu_name() -> str:
@@ -114,8 +127,81 @@ def _time_default_rig(frames: int, repeats: int, seed: int) -> dict[str, Any]:
     }
 
 
+def bench_onnx(model: Path, *, threads: tuple[int, ...] = (1, 2), runs: int = 50, warmup: int = 5) -> dict[str, Any]:
+    """Median milliseconds per batch-1 call of an exported perception model, per thread count.
+
+    Each thread count gets its own onnxruntime session (``intra_op_num_threads = N``, sequential
+    execution) fed one uniform-random image of the model's input size, ``warmup`` untimed calls,
+    then ``runs`` timed ones.
+
+    Wall-clock times include waiting for a core on a loaded machine; ``median_cpu_ms`` (process
+    CPU time per call, all threads summed) does not, so at one thread it is the compute cost
+    itself. ``load_average_1min`` records how loaded the machine was.
+
+    Returns:
+        JSON-ready: ``median_ms`` (wall, at ``threads[0]``), ``by_threads`` ``{N: {median_ms,
+        p10_ms, p90_ms, min_ms, median_cpu_ms}}``, ``runs``, ``cpu``, the model's input size,
+        backbone and tasks.
+    """
+    import numpy as np
+
+    from omnideep.export.runtime import PerceptionRuntime
+
+    if runs < 1 or warmup < 0 or not threads or min(threads) < 1:
+        raise ValueError(f"need --runs >= 1, --warmup >= 0 and --threads >= 1, got {runs}, {warmup}, {threads}")
+    by_threads: dict[str, dict[str, float]] = {}
+    meta: dict[str, Any] = {}
+    for n in threads:
+        rt = PerceptionRuntime(model, threads=n)
+        meta = rt.metadata
+        h, w = rt.input_size
+        x = np.random.default_rng(0).random((1, 3, h, w), dtype=np.float32)
+        for _ in range(warmup):
+            rt.logits(x)
+        times, cpu = [], []
+        for _ in range(runs):
+            c0, t0 = time.process_time(), time.perf_counter()
+            rt.logits(x)
+            times.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.process_time() - c0) * 1e3)
+        q = np.percentile(times, [10, 50, 90])
+        by_threads[str(n)] = {
+            "median_ms": float(q[1]),
+            "p10_ms": float(q[0]),
+            "p90_ms": float(q[2]),
+            "min_ms": min(times),
+            "median_cpu_ms": float(np.median(cpu)),
+        }
+    return {
+        "benchmark": "onnx",
+        "model": str(model),
+        "median_ms": by_threads[str(threads[0])]["median_ms"],
+        "threads": threads[0],
+        "by_threads": by_threads,
+        "runs": runs,
+        "input": meta.get("input", {}).get("shape"),
+        "backbone": meta.get("backbone"),
+        "tasks": meta.get("tasks"),
+        "num_parameters": meta.get("num_parameters"),
+        "cpu": cpu_name(),
+        "load_average_1min": _load_average(),
+    }
+
+
+def _load_average() -> float | None:
+    """The 1-minute load average (other processes skew timings), or None where unavailable."""
+    try:
+        import os
+
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return None
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.benchmark != "sim":  # argparse only offers "sim"
+    if args.benchmark == "onnx":
+        return _run_onnx(args)
+    if args.benchmark != "sim":  # argparse only offers "sim" and "onnx"
         print(f"bench: unknown benchmark {args.benchmark!r}", file=sys.stderr)
         return 2
     try:
@@ -127,6 +213,28 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"sim: {result['frames_per_s']:.1f} frames/s on one core ({result['ms_per_frame']:.1f} ms/frame, median of "
         f"{result['repeats']} x {result['frames']} frames) on {result['cpu']}\n  stages (ms/frame): {stages}"
+    )
+    if args.json is not None:
+        from omnideep.io import atomic_write_text
+
+        atomic_write_text(args.json, json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+def _run_onnx(args: argparse.Namespace) -> int:
+    try:
+        result = bench_onnx(args.model, threads=tuple(args.threads), runs=args.runs, warmup=args.warmup)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"bench: {e}", file=sys.stderr)
+        return 2
+    per = ", ".join(
+        f"{n} thread{'s' if n != '1' else ''} {r['median_ms']:.2f} ms (cpu {r['median_cpu_ms']:.2f} ms)"
+        for n, r in result["by_threads"].items()
+    )
+    load = result["load_average_1min"]
+    print(
+        f"onnx: {args.model.name} median per frame: {per} ({result['runs']} runs) on {result['cpu']}"
+        + ("" if load is None else f", load average {load:.1f}")
     )
     if args.json is not None:
         from omnideep.io import atomic_write_text
