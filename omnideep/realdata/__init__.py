@@ -1,0 +1,1 @@
+"""Evaluation on real images (never training): ZInD panoramas as synthetic catadioptric views, OCamCalib mirror images."""
