@@ -39,6 +39,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     onnx.add_argument("--runs", type=int, default=50, help="timed runs per thread count (default 50)")
     onnx.add_argument("--warmup", type=int, default=5, help="untimed runs first (default 5)")
     onnx.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the result as JSON")
+    runs = sub.add_parser(
+        "run", help="the main job over many unseen buildings, figures beside the targets",
+        description="omnideep run over --buildings unseen buildings (omnideep/runtime/benchmark.py)",
+    )
+    runs.add_argument("--config", type=Path, default=None, help="run config YAML (default configs/run/default.yaml when present)")
+    runs.add_argument("--buildings", type=int, default=20, help="unseen buildings (default 20)")
+    runs.add_argument("--first-seed", type=int, default=10_000, help="seed of the first building (default 10000)")
+    runs.add_argument("--perception", choices=("onnx", "groundtruth"), default=None, help="perception source")
+    runs.add_argument("--out", type=Path, default=Path("out/bench-run"), help="per-building outputs (default out/bench-run)")
+    runs.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the summary as JSON")
 
 
 def cpu_name() -> str:
@@ -201,7 +211,9 @@ def _load_average() -> float | None:
 def run(args: argparse.Namespace) -> int:
     if args.benchmark == "onnx":
         return _run_onnx(args)
-    if args.benchmark != "sim":  # argparse only offers "sim" and "onnx"
+    if args.benchmark == "run":
+        return _run_runs(args)
+    if args.benchmark != "sim":  # argparse only offers "sim", "onnx" and "run"
         print(f"bench: unknown benchmark {args.benchmark!r}", file=sys.stderr)
         return 2
     try:
@@ -240,4 +252,33 @@ def _run_onnx(args: argparse.Namespace) -> int:
         from omnideep.io import atomic_write_text
 
         atomic_write_text(args.json, json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+def _run_runs(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from omnideep.io import atomic_write_text
+    from omnideep.runtime.benchmark import bench_runs
+    from omnideep.runtime.config import load_run_config
+
+    default = Path("configs/run/default.yaml")
+    path = args.config if args.config is not None else (default if default.is_file() else None)
+    try:
+        config = load_run_config(path, perception=args.perception)
+        with Progress(transient=True) as bar:
+            task = bar.add_task("buildings", total=args.buildings)
+            summary = bench_runs(
+                config, args.out, buildings=args.buildings, first_seed=args.first_seed,
+                progress=lambda k, n, m: bar.update(task, completed=k),
+            )
+    except ValueError as e:
+        print(f"bench: {e}", file=sys.stderr)
+        return 2
+    for name, row in summary["targets"].items():
+        value = "n/a" if row["value"] is None else f"{row['value']:.3f}"
+        mark = "?" if row["met"] is None else ("ok" if row["met"] else "MISSED")
+        print(f"  {name:34s} {value:>8s}  target {row['target']:8s} {mark}")
+    if args.json is not None:
+        atomic_write_text(args.json, json.dumps(summary, indent=2) + "\n")
     return 0
