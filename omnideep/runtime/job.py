@@ -82,7 +82,6 @@ def run_job(
         OccupancyGrid,
         ground_truth_free,
         map_iou,
-        resample_raster,
     )
     from omnideep.mapping.render import (
         draw_trajectories,
@@ -90,7 +89,7 @@ def run_job(
         semantic_image,
         write_png,
     )
-    from omnideep.mapping.semantic_map import SemanticMap
+    from omnideep.mapping.semantic_map import SemanticMap, semantic_accuracy
     from omnideep.navigation.avoidance import ObstacleAvoidance
     from omnideep.navigation.missions import NavigationConfig, navigator
     from omnideep.runtime.loop import (
@@ -149,11 +148,8 @@ def run_job(
     laser_probs = laser_map.probabilities()
     both = occupancy.observed & laser_map.observed
     laser_iou = map_iou(probs, both, laser_probs < 0.5)
-    place_truth = resample_raster(spec, np.asarray(building.place_map), building, 255)
-    free_cells = occupancy.free_mask()
-    sem_labels = semantic.expanded(free_cells)
-    scored = (sem_labels != 255) & (place_truth != 255)
-    semantic_acc = float(np.mean(sem_labels[scored] == place_truth[scored])) if scored.any() else None
+    sem_labels = semantic.expanded(occupancy.free_mask())
+    semantic_acc = semantic_accuracy(sem_labels, spec, building)
 
     write_nav2_map(out, probs, spec, observed=occupancy.observed)
     write_png(out / "occupancy.png", occupancy_image(probs, occupancy.observed, scale=2))
@@ -184,7 +180,8 @@ def run_job(
         "map_iou_free": vision_iou.free,
         "map_known_fraction": vision_iou.known_fraction,
         "laser_map_iou": laser_iou.mean,
-        "semantic_map_accuracy": semantic_acc,
+        "semantic_map_accuracy": semantic_acc.accuracy,
+        "semantic_map_coverage": semantic_acc.coverage,
         "loc_converged_after_m": loc.converged_after_m,
         "loc_rmse_m": loc.rmse_m,
         "loop_hz": (1000.0 / step_ms["median"]) if step_ms["median"] else None,
