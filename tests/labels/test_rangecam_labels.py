@@ -117,3 +117,28 @@ def test_class_boundaries_mark_only_pixels_between_two_labels():
     labels[0, 0], labels[1, 1] = 254, FLOOR
     assert not class_boundaries(labels, 1, unknown=(IGNORE, 254))[1, 1]
     assert class_boundaries(labels, 1, unknown=(IGNORE,))[1, 1]
+
+
+def test_small_clutter_regions_are_left_unknown():
+    from omnideep.labels.rangecam import LabelledPoints, labelled_points_to_omni
+
+    rig = RigConfig()
+    # a 1 m x 1 m patch of clutter points 1.5 m ahead at 0.5 m height, and one stray point
+    g = np.linspace(-0.5, 0.5, 40)
+    yy, zz = np.meshgrid(g, 0.5 + 0.5 * g)
+    patch = np.stack([np.full(yy.size, 1.5), yy.ravel(), zz.ravel()], axis=1)
+    stray = np.array([[0.0, 1.5, 0.4]])
+    points = np.concatenate([patch, stray]).astype(np.float32)
+    n = len(points)
+    labelled = LabelledPoints(
+        points=points, semantic=np.full(n, CLUTTER, np.uint8), layout=np.full(n, IGNORE, np.uint8),
+        confidence=np.ones(n, np.float32), pixel_index=np.arange(n), plane=np.full(n, -1, np.int32),
+    )
+    keep = labelled_points_to_omni(labelled, rig, RangecamLabelConfig(clutter_min_px=0, boundary_px=0))
+    drop = labelled_points_to_omni(labelled, rig, RangecamLabelConfig(clutter_min_px=16, boundary_px=0))
+    from scipy import ndimage
+
+    regions, count = ndimage.label(keep.semantic == CLUTTER, structure=np.ones((3, 3), bool))
+    sizes = np.bincount(regions.ravel())[1:]
+    assert count == 2 and sizes.min() < 16 <= sizes.max()  # the patch and the stray point
+    assert (drop.semantic == CLUTTER).sum() == sizes.max()
