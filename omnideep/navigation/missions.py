@@ -1,0 +1,336 @@
+"""High-level behaviors as compositions of basic ones (thesis 7.6.5), and the mission plan.
+
+A :class:`MissionStep` is the plain description the command language
+(:mod:`omnideep.navigation.language`) produces; :func:`build_behavior` turns it into a
+:class:`omnideep.navigation.arbitration.TripletBehavior` ``<start, stages, end>``:
+
+=================================  ===================  ===========================================  ===================
+high-level behavior                start places         stages                                       end places
+=================================  ===================  ===========================================  ===================
+follow corridor (until the end)    corridor             corridor following until a wall              corridor, open_space
+follow corridor until door N [S]   corridor             corridor following until door N on side S    corridor, doorway
+follow hallway                     open_space           heading hold until a wall                    open_space
+enter (the N-th) room [on S]       corridor, open_space corridor following until door N on S (when   room
+                                   doorway              N is given), door passing towards side S
+get out of the room                room, doorway        door passing (the most probable open door)   corridor, open_space
+traverse the doorway               anywhere             door passing (the door ahead, else the most  not doorway
+                                                        probable open one)
+=================================  ===================  ===========================================  ===================
+
+Door passing (:class:`omnideep.navigation.door_passing.DoorTraversal`) localises the door
+with the EKF, lines the robot up on its normal (the thesis's "align, then rotate until the
+front coincides with the opening"), and servos through it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from omnideep.config import check_fields, config_from_dict
+from omnideep.navigation.arbitration import Arbiter, ArbiterConfig, TripletBehavior
+from omnideep.navigation.avoidance import AvoidanceConfig
+from omnideep.navigation.behavior import Stage, StageOutput
+from omnideep.navigation.command import Command, RobotLimits, saturate
+from omnideep.navigation.corridor import CorridorConfig, CorridorFollowing
+from omnideep.navigation.door_passing import DoorPassingConfig, DoorTraversal
+from omnideep.navigation.perception import Percept
+from omnideep.navigation.safety import SafetyConfig
+from omnideep.navigation.stops import StopCondition, UntilDoor, UntilWall
+from omnideep.sim.robot import wrap_angle
+
+__all__ = [
+    "Until",
+    "MissionStep",
+    "NavigationConfig",
+    "HallwayFollowing",
+    "build_behavior",
+    "build_mission",
+    "navigator",
+]
+
+Kind = Literal[
+    "follow_corridor", "follow_hallway", "enter_room", "get_out_of_room", "traverse_doorway"
+]
+Side = Literal["left", "right", "any"]
+
+
+@dataclass(frozen=True)
+class Until:
+    """A stop condition in words: ``"door"`` (the ``ordinal``-th door on ``side``) or ``"wall"``."""
+
+    what: Literal["door", "wall"]
+    ordinal: int = 1
+    side: Side = "any"
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            {
+                "what": self.what in ("door", "wall"),
+                "ordinal": self.ordinal >= 1,
+                "side": self.side in ("left", "right", "any"),
+            },
+        )
+
+    def describe(self) -> str:
+        if self.what == "wall":
+            return "until the end"
+        where = "" if self.side == "any" else f" on the {self.side}"
+        return f"until door {self.ordinal}{where}"
+
+
+@dataclass(frozen=True)
+class MissionStep:
+    """One high-level behavior of a mission, as the command language gives it.
+
+    Attributes:
+        kind: which behavior.
+        until: the stop condition of a following behavior (None: until a wall).
+        ordinal: for ``enter_room``: the ``ordinal``-th door on ``side`` (None: the door is
+            already beside or ahead of the robot).
+        side: for ``enter_room``: where the room is.
+        text: the words it was parsed from.
+    """
+
+    kind: Kind
+    until: Until | None = None
+    ordinal: int | None = None
+    side: Side = "any"
+    text: str = ""
+
+    def __post_init__(self) -> None:
+        kinds = (
+            "follow_corridor",
+            "follow_hallway",
+            "enter_room",
+            "get_out_of_room",
+            "traverse_doorway",
+        )
+        check_fields(
+            self,
+            {
+                "kind": self.kind in kinds,
+                "ordinal": self.ordinal is None or self.ordinal >= 1,
+                "side": self.side in ("left", "right", "any"),
+            },
+        )
+
+    def describe(self) -> str:
+        """A canonical English description."""
+        if self.kind == "follow_corridor":
+            return f"follow the corridor {(self.until or Until('wall')).describe()}"
+        if self.kind == "follow_hallway":
+            return "follow the hallway until a wall"
+        if self.kind == "enter_room":
+            nth = f" {_ORDINAL_NAMES.get(self.ordinal, str(self.ordinal))}" if self.ordinal else ""
+            where = "" if self.side == "any" else f" on the {self.side}"
+            return f"enter the{nth} room{where}"
+        if self.kind == "get_out_of_room":
+            return "get out of the room"
+        return "traverse the doorway"
+
+
+_ORDINAL_NAMES = {1: "first", 2: "second", 3: "third", 4: "fourth", 5: "fifth", 6: "sixth"}
+
+
+@dataclass(frozen=True)
+class NavigationConfig:
+    """Every parameter of the behaviors (the ``navigation`` section of a run config).
+
+    Attributes:
+        limits, corridor, avoidance, door, safety, arbiter: the parts' configs.
+        wall_distance: "until a wall" holds within this distance ahead, metres.
+        end_distance: while looking for a door, the corridor has ended (and the behavior
+            fails) when the path is blocked this close ahead, metres; shorter than
+            ``wall_distance`` so that a door near the corridor's end still comes abreast.
+        hallway_speed: forward speed while following a hallway, m/s.
+        hallway_gain: heading-hold gain in a hallway, 1/s.
+    """
+
+    limits: RobotLimits = field(default_factory=RobotLimits)
+    corridor: CorridorConfig = field(default_factory=CorridorConfig)
+    avoidance: AvoidanceConfig = field(default_factory=AvoidanceConfig)
+    door: DoorPassingConfig = field(default_factory=DoorPassingConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    arbiter: ArbiterConfig = field(default_factory=ArbiterConfig)
+    wall_distance: float = 1.2
+    end_distance: float = 0.7
+    hallway_speed: float = 0.35
+    hallway_gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            {
+                "wall_distance": self.wall_distance > 0,
+                "end_distance": self.end_distance > 0,
+                "hallway_speed": self.hallway_speed > 0,
+                "hallway_gain": self.hallway_gain > 0,
+            },
+        )
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "navigation") -> NavigationConfig:
+        return config_from_dict(cls, data, source=source)
+
+
+class HallwayFollowing:
+    """Drive straight on in open space (heading hold on odometry) until a stop condition.
+
+    Args:
+        stop: the stop condition.
+        speed: forward speed, m/s.
+        gain: heading-hold gain, 1/s.
+        limits: velocity limits.
+    """
+
+    name = "hallway following"
+
+    def __init__(self, stop: StopCondition, speed: float, gain: float, limits: RobotLimits) -> None:
+        self.stop = stop
+        self.speed = speed
+        self.gain = gain
+        self.limits = limits
+        self._heading: float | None = None
+
+    def reset(self) -> None:
+        self.stop.reset()
+        self._heading = None
+
+    def step(self, percept: Percept) -> StageOutput:
+        yaw = float(np.asarray(percept.odometry)[2])
+        if self._heading is None:
+            self._heading = yaw
+        if self.stop.update(percept):
+            return StageOutput(
+                Command(0.0, 0.0),
+                done=True,
+                message=f"hallway following: {self.stop.description} reached",
+            )
+        error = float(wrap_angle(self._heading - yaw))
+        return StageOutput(
+            saturate(self.speed, self.gain * error, self.limits), message="following the hallway"
+        )
+
+
+def _side_bearing(side: Side) -> float | None:
+    return {"left": math.pi / 2, "right": -math.pi / 2, "any": None}[side]
+
+
+def build_behavior(
+    step: MissionStep, config: NavigationConfig = NavigationConfig()
+) -> TripletBehavior:
+    """The triplet behavior of one mission step (see the module's table)."""
+    c = config
+    name = step.text or step.describe()
+
+    def stop_of(until: Until | None) -> StopCondition:
+        if until is None or until.what == "wall":
+            return UntilWall(c.wall_distance)
+        return UntilDoor(until.side, until.ordinal)
+
+    if step.kind == "follow_corridor":
+        wall = step.until is None or step.until.what == "wall"
+        return TripletBehavior(
+            name,
+            ("corridor",),
+            lambda: [
+                CorridorFollowing(
+                    stop_of(step.until),
+                    c.corridor,
+                    c.limits,
+                    end_distance=None if wall else c.end_distance,
+                )
+            ],
+            ("corridor", "open_space") if wall else ("corridor", "doorway"),
+        )
+    if step.kind == "follow_hallway":
+        return TripletBehavior(
+            name,
+            ("open_space",),
+            lambda: [
+                HallwayFollowing(stop_of(step.until), c.hallway_speed, c.hallway_gain, c.limits)
+            ],
+            ("open_space",),
+        )
+    if step.kind == "enter_room":
+
+        def stages() -> Sequence[Stage]:
+            out: list[Stage] = []
+            if step.ordinal is not None:
+                until = UntilDoor(step.side, step.ordinal)
+                out.append(
+                    CorridorFollowing(until, c.corridor, c.limits, end_distance=c.end_distance)
+                )
+                out.append(_DoorAfter(until, c.door, c.limits))
+            else:
+                out.append(DoorTraversal(_side_bearing(step.side), c.door, c.limits))
+            return out
+
+        return TripletBehavior(name, ("corridor", "open_space", "doorway"), stages, ("room",))
+    if step.kind == "get_out_of_room":
+        return TripletBehavior(
+            name,
+            ("room", "doorway"),
+            lambda: [DoorTraversal(None, c.door, c.limits)],
+            ("corridor", "open_space"),
+        )
+    return TripletBehavior(
+        name,
+        None,
+        lambda: [DoorTraversal(0.0, dataclasses.replace(c.door, match_gate=math.pi), c.limits)],
+        ("room", "corridor", "open_space"),
+    )
+
+
+class _DoorAfter(DoorTraversal):
+    """Door passing towards the door an :class:`UntilDoor` condition stopped at."""
+
+    def __init__(self, until: UntilDoor, config: DoorPassingConfig, limits: RobotLimits) -> None:
+        self.until = until
+        super().__init__(None, config, limits)
+
+    def reset(self) -> None:
+        super().reset()
+        self._started = False
+
+    def step(self, percept: Percept) -> StageOutput:
+        if not self._started:
+            self._started = True
+            self.expected = self.until.bearing
+            self.ekf = self.until.ekf  # localised while driving past the door
+        return super().step(percept)
+
+
+def build_mission(
+    steps: Sequence[MissionStep], config: NavigationConfig = NavigationConfig()
+) -> list[TripletBehavior]:
+    """The triplet behaviors of a mission."""
+    return [build_behavior(s, config) for s in steps]
+
+
+def navigator(
+    mission: str | Sequence[MissionStep], config: NavigationConfig = NavigationConfig()
+) -> Arbiter:
+    """An :class:`Arbiter` running ``mission`` (a sentence of the command language, or steps).
+
+    Raises:
+        omnideep.navigation.language.MissionParseError: a sentence that does not parse.
+    """
+    if isinstance(mission, str):
+        from omnideep.navigation.language import parse_mission
+
+        mission = parse_mission(mission)
+    return Arbiter(
+        build_mission(mission, config),
+        config.arbiter,
+        avoidance=config.avoidance,
+        safety=config.safety,
+        limits=config.limits,
+    )

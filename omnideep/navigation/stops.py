@@ -1,0 +1,290 @@
+"""Stop conditions a behavior can run with ("until a door", "until a wall", "until a room").
+
+Each condition sees every frame of its stage (``update(percept) -> bool``, True once it
+holds) and queries one perception module:
+
+* :class:`UntilDoor` (door detection): the ``ordinal``-th door to come abreast on ``side``
+  (its centre within ``tolerance`` of azimuth ``axis + pi/2`` for left, ``axis - pi/2`` for
+  right, either for ``any``; :attr:`UntilDoor.axis` is the direction of travel in the robot
+  frame, 0 unless the running behavior sets it: corridor following sets the corridor's axis
+  as last seen while the robot was well aligned, so the skewed free space at a corridor's
+  end, which turns the robot, does not hide the last door); a door abreast at activation is not counted, nor one that comes abreast while the robot
+  turns, and two counts need ``min_separation`` metres of travel between them. :attr:`UntilDoor.bearing` is the door's
+  bearing when the condition fired, and :attr:`UntilDoor.ekf` a door EKF
+  (:class:`omnideep.navigation.door_ekf.DoorEKF`) that tracked that door while the robot
+  drove past it (the thesis's "move until aligned using the EKF's estimate"): the hand-over
+  to door passing.
+* :class:`UntilWall` (free space): the free run ahead (:func:`free_run_ahead`) is shorter
+  than ``distance``.
+* :class:`UntilPlace` (place recognition): the most probable place is ``place`` for
+  ``frames`` consecutive frames.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, Protocol
+
+import numpy as np
+
+from omnideep.classes import PLACE
+from omnideep.navigation.door_ekf import DoorEKF, DoorEKFConfig
+from omnideep.navigation.perception import DoorSighting, Percept, door_sightings
+from omnideep.sim.robot import wrap_angle
+
+__all__ = ["StopCondition", "UntilDoor", "UntilWall", "UntilPlace", "free_run_ahead"]
+
+Side = Literal["left", "right", "any"]
+
+
+class StopCondition(Protocol):
+    """Something that ends a behavior.
+
+    Attributes:
+        description: what it waits for, in words.
+        ahead: whether it looks at the path ahead of the robot (a behavior that starts
+            turned away from its direction of travel consults it only once lined up).
+    """
+
+    description: str
+    ahead: bool
+
+    def reset(self) -> None: ...
+
+    def update(self, percept: Percept) -> bool: ...
+
+
+class UntilDoor:
+    """Until the ``ordinal``-th door comes abreast on ``side``.
+
+    Args:
+        side: ``"left"``, ``"right"`` or ``"any"``.
+        ordinal: which door (1 = the next one).
+        tolerance: largest offset of the door centre from the side's azimuth, radians.
+        min_separation: travel between two counted doors, metres.
+        threshold: door-probability threshold of a sighting.
+        fire_tolerance: the condition holds once the door's centre is within this angle
+            before the side's azimuth (or past it), radians.
+        ekf: configuration of the door EKF that tracks the door coming abreast (default:
+            ``DoorEKFConfig()``).
+        track_gate: a door is the same as last frame's within this bearing change, radians.
+        max_turn: a door coming abreast while the robot turned more than this since the last
+            frame is not counted, radians.
+    """
+
+    ahead = False
+
+    def __init__(
+        self,
+        side: Side = "any",
+        ordinal: int = 1,
+        *,
+        tolerance: float = math.radians(15.0),
+        min_separation: float = 1.0,
+        threshold: float = 0.5,
+        fire_tolerance: float = math.radians(3.0),
+        ekf: DoorEKFConfig | None = None,
+        track_gate: float = math.radians(15.0),
+        max_turn: float = math.radians(4.0),
+    ) -> None:
+        if side not in ("left", "right", "any"):
+            raise ValueError(f"UntilDoor.side must be 'left', 'right' or 'any', got {side!r}")
+        if ordinal < 1:
+            raise ValueError(f"UntilDoor.ordinal must be >= 1, got {ordinal}")
+        self.side = side
+        self.ordinal = ordinal
+        self.tolerance = tolerance
+        self.min_separation = min_separation
+        self.threshold = threshold
+        self.fire_tolerance = fire_tolerance
+        self.ekf_config = ekf or DoorEKFConfig()
+        self.track_gate = track_gate
+        self.max_turn = max_turn
+        where = "" if side == "any" else f" on the {side}"
+        self.description = f"until door {ordinal}{where}"
+        self.reset()
+
+    def reset(self) -> None:
+        self.axis = 0.0
+        self.count = 0
+        self.bearing: float | None = None
+        self._prev: bool | None = None
+        self._last_count_at: np.ndarray | None = None
+        self._last_odom: np.ndarray | None = None
+        self.ekf = DoorEKF(self.ekf_config)
+        self._tracked: float | None = None
+        self._tracked_yaw = 0.0
+
+    def _track(self, percept: Percept, sightings: list[DoorSighting]) -> None:
+        """Feed the EKF with the door on the side nearest abreast."""
+        yaw = float(np.asarray(percept.odometry)[2])
+        signs = {"left": [1.0], "right": [-1.0], "any": [1.0, -1.0]}[self.side]
+        candidates = [
+            s for s in sightings if any(10.0 < math.degrees(sg * s.centre) < 170.0 for sg in signs)
+        ]
+        # The door nearest abreast; a different door from last frame's restarts the EKF.
+        chosen = min(
+            candidates,
+            key=lambda s: min(abs(float(wrap_angle(s.centre - sg * math.pi / 2))) for sg in signs),
+            default=None,
+        )
+        if self._tracked is not None:
+            expected = float(wrap_angle(self._tracked - (yaw - self._tracked_yaw)))
+            if (
+                chosen is None
+                or abs(float(wrap_angle(chosen.centre - expected))) >= self.track_gate
+            ):
+                self.ekf.reset()
+        self._tracked = None if chosen is None else chosen.centre
+        self._tracked_yaw = yaw
+        self.ekf.update(percept.odometry, None if chosen is None else (chosen.left, chosen.right))
+
+    def _abreast(self, percept: Percept) -> tuple[float, float] | None:
+        """``(bearing, lead)`` of the door nearest the side's azimuth within the tolerance;
+        ``lead`` is how far it has moved past that azimuth towards the back (radians,
+        negative while still ahead)."""
+        if percept.door_prob is None:
+            return None
+        targets = {"left": [1.0], "right": [-1.0], "any": [1.0, -1.0]}[self.side]
+        best = None
+        sightings = door_sightings(
+            percept.door_prob,
+            percept.door_azimuth,
+            threshold=self.threshold,
+            state=percept.door_state,
+        )
+        self._track(percept, sightings)
+        for s in sightings:
+            for sign in targets:
+                lead = sign * float(wrap_angle(s.centre - self.axis - sign * math.pi / 2))
+                if abs(lead) <= self.tolerance and (best is None or abs(lead) < abs(best[1])):
+                    best = (s.centre, lead)
+        return best
+
+    def update(self, percept: Percept) -> bool:
+        seen = self._abreast(percept)
+        now = seen is not None
+        odom = np.asarray(percept.odometry, np.float64)
+        turning = (
+            self._last_odom is not None
+            and abs(float(wrap_angle(odom[2] - self._last_odom[2]))) > self.max_turn
+        )
+        self._last_odom = odom
+        rising = now and self._prev is False
+        self._prev = now
+        # A door sweeping past the side while the robot turns (in place, or avoiding) is not
+        # a new door.
+        if rising and not turning:
+            far = (
+                self._last_count_at is None
+                or math.hypot(*(odom[:2] - self._last_count_at[:2])) >= self.min_separation
+            )
+            if far:
+                self.count += 1
+                self._last_count_at = odom
+        # Fire once the counted door is abreast (its centre at, or just past, the side's azimuth).
+        if self.count >= self.ordinal and seen is not None and seen[1] >= -self.fire_tolerance:
+            self.bearing = seen[0]
+            return True
+        return False
+
+
+def free_run_ahead(
+    free: np.ndarray,
+    resolution: float,
+    *,
+    direction: float = 0.0,
+    width: float = 0.8,
+    min_range: float = 0.6,
+    row_fraction: float = 0.7,
+    free_threshold: float = 0.5,
+) -> float:
+    """Distance along ``direction`` to the first line blocked across a path of ``width``, metres.
+
+    Lines across the path are sampled every cell from ``min_range`` to the grid's edge; a
+    line counts as blocked where at least ``row_fraction`` of its samples are obstacles (free
+    probability below ``free_threshold``; unknown cells and cells off the grid are not).
+
+    Args:
+        free: ``(H_b, W_b)`` free probability, ``NaN`` unknown.
+        resolution: metres per cell.
+        direction: the path's direction, robot frame, radians (0 = ahead).
+        width: the path's width, metres.
+        min_range: nearer lines are ignored, metres.
+        row_fraction: blocked fraction of a line that blocks it.
+        free_threshold: free probability below which a cell is an obstacle.
+
+    Returns:
+        The distance, or ``inf`` when nothing blocks the path.
+    """
+    f = np.asarray(free, np.float64)
+    rows, cols = f.shape
+    reach = resolution * math.hypot(rows, cols) / 2.0
+    r = np.arange(min_range, reach, resolution)[:, None]
+    o = np.arange(-width / 2.0, width / 2.0 + 1e-9, resolution)[None, :]
+    c, s = math.cos(direction), math.sin(direction)
+    px, py = r * c - o * s, r * s + o * c
+    row = np.rint((rows - 1) / 2.0 - px / resolution).astype(np.int64)
+    col = np.rint((cols - 1) / 2.0 - py / resolution).astype(np.int64)
+    inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+    values = np.where(inside, f[np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1)], np.nan)
+    with np.errstate(invalid="ignore"):
+        blocked = np.isfinite(values) & (values < free_threshold)
+    hit = blocked.mean(axis=1) >= row_fraction
+    return float(r[hit, 0].min()) if hit.any() else math.inf
+
+
+class UntilWall:
+    """Until the path ahead is blocked within ``distance`` metres (a wall, the corridor's end).
+
+    Args:
+        distance: metres.
+        width: width of the path checked, metres.
+    """
+
+    ahead = True
+
+    def __init__(self, distance: float = 1.2, *, width: float = 0.8) -> None:
+        if distance <= 0 or width <= 0:
+            raise ValueError(f"UntilWall needs distance > 0 and width > 0, got {distance}, {width}")
+        self.distance = distance
+        self.width = width
+        self.description = f"until a wall within {distance:g} m"
+        self.run = math.inf
+
+    def reset(self) -> None:
+        self.run = math.inf
+
+    def update(self, percept: Percept) -> bool:
+        if percept.free is None:
+            return False
+        self.run = free_run_ahead(percept.free, percept.resolution, width=self.width)
+        return self.run < self.distance
+
+
+class UntilPlace:
+    """Until the place recogniser reports ``place`` for ``frames`` consecutive frames.
+
+    Args:
+        place: a :data:`omnideep.classes.PLACE` name.
+        frames: consecutive frames needed.
+    """
+
+    ahead = False
+
+    def __init__(self, place: str, frames: int = 3) -> None:
+        if place not in PLACE:
+            raise ValueError(f"UntilPlace.place must be one of {PLACE}, got {place!r}")
+        if frames < 1:
+            raise ValueError(f"UntilPlace.frames must be >= 1, got {frames}")
+        self.place = place
+        self.frames = frames
+        self.description = f"until {place}"
+        self._streak = 0
+
+    def reset(self) -> None:
+        self._streak = 0
+
+    def update(self, percept: Percept) -> bool:
+        self._streak = self._streak + 1 if percept.place_name == self.place else 0
+        return self._streak >= self.frames

@@ -1,0 +1,85 @@
+"""Corridor centering from the image moments of the bird's-eye free space (7.6.3-7.6.7)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from omnideep.navigation.corridor import (
+    CorridorConfig,
+    CorridorFollowing,
+    corridor_control,
+    free_space_ellipse,
+)
+from omnideep.navigation.perception import birdseye_xy
+from omnideep.navigation.stops import UntilWall
+from omnideep.sim.robot import unicycle_step
+
+
+def strip(offset: float, angle: float, width: float = 2.0, size=(120, 120), res=0.05) -> np.ndarray:
+    """Free space of a straight corridor whose centre line passes ``offset`` m left of the robot
+    at ``angle`` rad (robot frame)."""
+    x, y = birdseye_xy(size, res)
+    dist = -math.sin(angle) * x + math.cos(angle) * y - offset  # signed distance to the centre line
+    return (np.abs(dist) < width / 2).astype(np.float32)
+
+
+def test_ellipse_follows_the_corridor_axis():
+    e = free_space_ellipse(strip(0.3, 0.2), 0.05, radius=3.0)
+    assert e is not None
+    assert e.orientation == pytest.approx(0.2, abs=0.02)
+    assert e.major > 2 * e.minor
+    # The centroid is the foot of the perpendicular from the robot to the centre line.
+    assert e.centroid[0] == pytest.approx(-0.3 * math.sin(0.2), abs=0.03)
+    assert e.centroid[1] == pytest.approx(0.3 * math.cos(0.2), abs=0.03)
+
+
+@pytest.mark.parametrize(
+    "offset, angle, sign", [(-0.4, 0.0, -1), (0.4, 0.0, 1), (0.0, 0.3, 1), (0.0, -0.3, -1)]
+)
+def test_turns_towards_the_centre_line(offset, angle, sign):
+    # offset < 0: centre line to the robot's right -> turn right (w < 0); a corridor turned
+    # left of the heading (angle > 0) -> turn left.
+    command, _ = corridor_control(strip(offset, angle), 0.05)
+    assert np.sign(command.w) == sign and abs(command.w) > 0.02
+    assert command.v == pytest.approx(CorridorConfig().v0)
+
+
+def test_centred_and_aligned_goes_straight():
+    command, _ = corridor_control(strip(0.0, 0.0), 0.05)
+    assert abs(command.w) < 1e-6
+
+
+def test_unknown_cells_are_ignored_and_too_little_free_space_gives_none():
+    f = strip(0.0, 0.0)
+    x, y = birdseye_xy(f.shape, 0.05)
+    f[np.hypot(x, y) < 0.55] = np.nan
+    command, _ = corridor_control(f, 0.05)
+    assert abs(command.w) < 1e-6
+    assert corridor_control(np.zeros((120, 120)), 0.05) is None
+
+
+def test_closed_loop_centering_converges(corridor):
+    pose = np.array([1.0, 1.5, 0.25])  # 0.5 m right of the centre line (y = 2), turned left
+    for _ in range(70):
+        command, _ = corridor_control(corridor.birdseye(pose), corridor.resolution)
+        pose = unicycle_step(pose, command.v, command.w, 0.2)
+        assert corridor.free[int(pose[1] / 0.05), int(pose[0] / 0.05)]
+    assert abs(pose[1] - 2.0) < 0.05 and abs(pose[2]) < 0.05
+
+
+def test_stage_stops_at_the_corridor_end(corridor):
+    stage = CorridorFollowing(UntilWall(1.2))
+    stage.reset()
+    pose = np.array([15.0, 2.0, 0.0])
+    for k in range(100):
+        out = stage.step(corridor.percept(pose, pose, 0.2 * k))
+        if out.done:
+            break
+        pose = unicycle_step(pose, out.command.v, out.command.w, 0.2)
+    assert out.done and not out.failed
+    assert 20.0 - 0.2 - pose[0] == pytest.approx(
+        1.2, abs=0.15
+    )  # the end wall's face is at x = 19.8

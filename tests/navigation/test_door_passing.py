@@ -1,0 +1,121 @@
+"""Door passing: visual servoing keeps the posts equiangular; the full traversal goes through."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from synthetic_world import World2D
+
+from omnideep.classes import DOOR_STATE
+from omnideep.navigation.door_passing import DoorTraversal, servo_control
+from omnideep.navigation.perception import Percept, door_sightings, panorama_azimuths
+from omnideep.sim.odometry import OdometryConfig, sample_motion_model_odometry
+from omnideep.sim.robot import PIONEER_RADIUS, unicycle_step, wrap_angle
+
+
+def test_servo_turns_towards_the_bisector_and_goes_straight_when_equiangular():
+    assert servo_control(0.3, -0.3, 0.25, 1.2).w == pytest.approx(0.0, abs=1e-12)
+    assert servo_control(0.3, -0.3, 0.25, 1.2).v == pytest.approx(0.25)
+    left_heavy = servo_control(0.5, -0.1, 0.25, 1.2)  # door centre to the left
+    assert left_heavy.w > 0
+    assert servo_control(0.1, -0.5, 0.25, 1.2).w < 0
+    behind = servo_control(math.pi - 0.1, math.pi - 0.5, 0.25, 1.2)  # door behind: turn in place
+    assert behind.v == 0.0
+
+
+def test_sightings_from_columns_with_wrap_around():
+    az = panorama_azimuths(256)
+    prob = np.zeros(256)
+    # A door straddling the back (azimuth +-pi) and one at 40-60 deg on the left.
+    prob[np.abs(wrap_angle(az - math.pi)) < math.radians(10)] = 1.0
+    prob[(az > math.radians(40)) & (az < math.radians(60))] = 0.9
+    state = np.where(prob > 0, DOOR_STATE.index("open"), -1)
+    s = door_sightings(prob, az, state=state)
+    assert len(s) == 2
+    side = min(s, key=lambda d: abs(d.centre - math.radians(50)))
+    assert side.centre == pytest.approx(math.radians(50), abs=math.radians(1.5))
+    assert side.left > side.right and side.state == DOOR_STATE.index("open")
+    back = max(s, key=lambda d: abs(d.centre))
+    assert abs(wrap_angle(back.centre - math.pi)) < math.radians(1.5)
+    assert back.aperture == pytest.approx(math.radians(20), abs=math.radians(3))
+
+
+def wall_with_door(x0=2.5, x1=3.5, y=1.0, res=0.05):
+    rows, cols = int(4 / res), int(6 / res)
+    free = np.ones((rows, cols), bool)
+    yy = (np.arange(rows) + 0.5) * res
+    xx = (np.arange(cols) + 0.5) * res
+    wall = np.abs(yy - y) < 0.06
+    free[np.ix_(wall, (xx < x0) | (xx > x1))] = False
+    return World2D(free, res, np.array([[[x0, y], [x1, y]]]))
+
+
+@pytest.mark.parametrize(
+    "start, lines_up",
+    [
+        ((2.0, 0.7, 1.2), None),
+        ((1.5, 0.9, 0.6), True),
+        ((3.9, 0.2, 2.2), None),
+        ((3.0, 0.0, 1.57), None),
+    ],
+)
+def test_traversal_goes_through_the_opening(start, lines_up):
+    """Off the door's axis with parallax the EKF localises the door and the robot lines up on
+    its normal first; nearly head-on (little parallax) it servos straight through."""
+    world = wall_with_door(y=2.0)  # posts at (2.5, 2) and (3.5, 2)
+    phases = set()
+    rng = np.random.default_rng(0)
+    true = np.array(start, float)
+    odom = true.copy()
+    stage = DoorTraversal(bearing=None)
+    crossing = None
+    out = None
+    for k in range(300):
+        percept = Percept(
+            time=0.2 * k,
+            odometry=odom,
+            free=world.birdseye(true),
+            resolution=world.resolution,
+            door_prob=world.door_columns(true, noise=math.radians(0.5), rng=rng),
+            door_azimuth=panorama_azimuths(256),
+        )
+        out = stage.step(percept)
+        phases.add(stage.phase)
+        if out.done:
+            break
+        prev = true.copy()
+        # Integrate at 20 Hz between frames (commands held), the odometry drifts.
+        for _ in range(4):
+            true = unicycle_step(true, out.command.v, out.command.w, 0.05)
+        odom = sample_motion_model_odometry(odom, prev, true, OdometryConfig(), rng)
+        if prev[1] < 2.0 <= true[1]:
+            crossing = true[0]
+    assert out is not None and out.done and not out.failed, out
+    assert crossing is not None, "the robot never crossed the door line"
+    # The footprint passed between the posts.
+    assert 2.5 + PIONEER_RADIUS < crossing < 3.5 - PIONEER_RADIUS
+    assert true[1] > 2.5
+    assert {"servo", "exit"} <= phases
+    if lines_up:
+        assert "approach" in phases
+
+
+def test_closed_door_fails():
+    az = panorama_azimuths(256)
+    prob = np.where(np.abs(az) < 0.2, 1.0, 0.0)
+    state = np.where(prob > 0, DOOR_STATE.index("closed"), -1)
+    stage = DoorTraversal(bearing=0.0)
+    stage.reset()
+    out = stage.step(
+        Percept(
+            time=0.0,
+            odometry=np.zeros(3),
+            free=np.ones((10, 10)),
+            door_prob=prob,
+            door_azimuth=az,
+            door_state=state,
+        )
+    )
+    assert out.done and out.failed and "closed" in out.message
