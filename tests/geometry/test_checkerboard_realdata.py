@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import io
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +40,6 @@ import numpy as np
 import pytest
 import torch
 
-from omnideep.geometry.birdseye import plane_cell_of_points, plane_grid, plane_points_of_pixels
 from omnideep.geometry.calibration import (
     CalibrationResult,
     CornerSet,
@@ -51,19 +49,18 @@ from omnideep.geometry.calibration import (
     fit_view_pose,
     locate_image,
     read_corners,
-    rotation_matrix,
 )
 from omnideep.geometry.catadioptric import UnifiedCamera
-from omnideep.geometry.sampling import remap
+from omnideep.realdata.checkerboard import (
+    RESOLUTION_M,
+    Measurement,
+    board_axes,
+    calibrate_board,
+    measure_view,
+)
+from omnideep.realdata.checkerboard import rms as _rms
 
 OCAM = Path("ocamcalib-omni")
-#: Metres per cell of the rectified board view.
-RESOLUTION_M = 1e-3
-#: Margin of the rectified view around the corner grid, in squares. It is wide enough that the
-#: detector sees the squares around the outermost corners.
-MARGIN_SQUARES = 1.5
-#: Detected corners must lie within this fraction of a square of the expected ones on average.
-MATCH_SQUARES = 0.3
 #: The wrong-xi negative control.
 WRONG_XI_FACTOR = 0.8
 #: The board-scale negative control: the 41 mm that imgParaPts.json states for a 42 mm board.
@@ -154,216 +151,21 @@ class Calibrated:
 
 
 def calibrate_set(root: Path, spec: BoardSet) -> Calibrated:
-    """Read a set's corners with the true board unit and calibrate the unified model.
-
-    The board unit comes from ``calib/boards.json``: the true square size over the corner
-    file's ``dX`` (Mei's ``imgParaPts.json`` states 41 for its 42 mm squares).
-    """
-    path = root / OCAM / "corners" / "json" / spec.corners
-    boards = root / OCAM / "calib" / "boards.json"
-    for p in (path, boards):
-        if not p.is_file():
-            pytest.skip(f"real data file {p} is absent")
-    square_m = float(json.loads(boards.read_text())[spec.board]["square_mm"]) * 1e-3
-    steps = {float(s["dX"]) for s in json.loads(path.read_text())["sets"]}
-    if len(steps) != 1:
-        raise ValueError(f"{path}: views give different square sizes dX {sorted(steps)}")
-    corners = read_corners(path, board_unit_m=square_m / steps.pop())
-    size = find_image_size(corners)
-    if size is None:
-        pytest.skip(f"image size of {path} unknown (no MANIFEST.tsv)")
-    result = calibrate(corners, "unified", size, exclude=spec.exclude)
-    return Calibrated(spec, corners, result, square_m)
+    """Read a set's corners with the true board unit and calibrate the unified model
+    (:func:`omnideep.realdata.checkerboard.calibrate_board`)."""
+    try:
+        cal = calibrate_board(
+            root / OCAM / "corners" / "json" / spec.corners,
+            root / OCAM / "calib" / "boards.json",
+            spec.board,
+            exclude=spec.exclude,
+        )
+    except FileNotFoundError as exc:
+        pytest.skip(str(exc))
+    return Calibrated(spec, cal.corners, cal.result, cal.square_m)
 
 
 # --------------------------------------------------------------------------- measurement
-
-
-@dataclass(frozen=True, eq=False)
-class Rectified:
-    """A view warped onto its board plane."""
-
-    image: np.ndarray  # (rows, cols) float64 grey levels
-    map_uv: torch.Tensor  # (rows, cols, 2) omni pixels sampled
-    origin: tuple[float, float]  # board-plane point (m) at the centre of cell (0, 0)
-    camera_from_plane: tuple[torch.Tensor, torch.Tensor]
-
-
-@dataclass(frozen=True, eq=False)
-class Measurement:
-    """Straightness figures of one view.
-
-    Attributes:
-        landing_mm: ``(N,)`` distances from each file corner's landing point to its grid point.
-        landing_px: the same converted to omni pixels with the local scale.
-        line_mm: ``(M,)`` signed distances of detected corners to their row and column lines.
-        line_px: the same converted to omni pixels.
-        square_x_mm, square_y_mm: mean detected square size along the board's x and y.
-        detected_m: ``(N, 2)`` detected corners on the board plane, metres, in file order.
-        rectified: the rectified view.
-    """
-
-    landing_mm: np.ndarray
-    landing_px: np.ndarray
-    line_mm: np.ndarray
-    line_px: np.ndarray
-    square_x_mm: float
-    square_y_mm: float
-    detected_m: np.ndarray
-    rectified: Rectified
-
-    @property
-    def square_mm(self) -> float:
-        return 0.5 * (self.square_x_mm + self.square_y_mm)
-
-
-def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(x))))
-
-
-def pose_transform(pose: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(R, t)`` of a ``(6,)`` calibration pose, for ``camera_from_plane``."""
-    pose = torch.as_tensor(np.asarray(pose, dtype=np.float64))
-    return rotation_matrix(pose[:3]), pose[3:]
-
-
-def board_axes(view: CornerView) -> tuple[np.ndarray, np.ndarray]:
-    """Column and row index ``(N,)`` of each corner in the board grid (board x and y)."""
-    xy = np.round(view.board_points_m[:, :2], 9)
-    xs, ys = np.unique(xy[:, 0]), np.unique(xy[:, 1])
-    ix, iy = np.searchsorted(xs, xy[:, 0]), np.searchsorted(ys, xy[:, 1])
-    if len(xs) * len(ys) != view.n_points or len(set(zip(ix, iy, strict=True))) != view.n_points:
-        raise ValueError(f"{view.image}: board points are not a full {len(xs)} x {len(ys)} grid")
-    return ix, iy
-
-
-def rectify(
-    camera, view: CornerView, pose: np.ndarray, image: np.ndarray, square_m: float
-) -> Rectified:
-    """Warp ``image`` onto the board plane at ``pose``: 1 mm per cell over the grid plus a margin."""
-    rt = pose_transform(pose)
-    board = view.board_points_m[:, :2]
-    lo = board.min(0) - MARGIN_SQUARES * square_m
-    hi = board.max(0) + MARGIN_SQUARES * square_m
-    cols, rows = (np.round((hi - lo) / RESOLUTION_M).astype(int) + 1).tolist()
-    origin = (float(lo[0]), float(lo[1]))
-    map_uv, valid = plane_grid(
-        camera, camera_from_plane=rt, size=(rows, cols), resolution=RESOLUTION_M, origin=origin
-    )
-    src = torch.from_numpy(image)[None, None]
-    out = remap(src, map_uv, valid)[0, 0].numpy()
-    return Rectified(out, map_uv, origin, rt)
-
-
-def px_per_mm(camera, rt: tuple[torch.Tensor, torch.Tensor], board_m: np.ndarray) -> np.ndarray:
-    """Local scale ``(N,)`` of the board-to-omni map at board points: omni pixels per mm.
-
-    ``sqrt(|det J|)`` of the Jacobian of ``board (x, y) -> omni (u, v)`` (central differences).
-    """
-    rot, trans = rt
-    eps = 1e-5  # metres
-    pts = torch.from_numpy(board_m)
-
-    def proj(p: torch.Tensor) -> np.ndarray:
-        return camera.project(p @ rot.T + trans)[0].numpy()
-
-    dx = torch.tensor([eps, 0.0, 0.0], dtype=torch.float64)
-    dy = torch.tensor([0.0, eps, 0.0], dtype=torch.float64)
-    jx = (proj(pts + dx) - proj(pts - dx)) / (2 * eps)
-    jy = (proj(pts + dy) - proj(pts - dy)) / (2 * eps)
-    det = jx[:, 0] * jy[:, 1] - jx[:, 1] * jy[:, 0]
-    return np.sqrt(np.abs(det)) * 1e-3
-
-
-def detect_corners(rect: Rectified, view: CornerView, square_m: float) -> np.ndarray:
-    """Corners found by ``findChessboardCornersSB`` in the rectified view, in file order.
-
-    The detector knows only the grid size. It returns the corners row by row, starting at any
-    of the four grid corners. The start is chosen by matching to the expected corners (the
-    labelling with the least squared distance). The matched corners must then lie within
-    ``MATCH_SQUARES`` of a square of the expected ones on average, so that a grid shifted by a
-    square would fail.
-
-    Returns:
-        ``(N, 2)`` board-plane positions in metres.
-    """
-    ix, iy = board_axes(view)
-    grey = np.clip(np.rint(rect.image), 0, 255).astype(np.uint8)
-    cols, rows = int(ix.max()) + 1, int(iy.max()) + 1
-    flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
-    found, cells = cv2.findChessboardCornersSB(grey, (cols, rows), flags=flags)
-    assert found, f"{view.image}: no {cols} x {rows} checkerboard found in the rectified view"
-    grid = cells.reshape(rows, cols, 2).astype(np.float64)
-    expected = plane_cell_of_points(
-        torch.from_numpy(view.board_points_m), resolution=RESOLUTION_M, origin=rect.origin
-    ).numpy()
-    labellings = [grid, grid[::-1], grid[:, ::-1], grid[::-1, ::-1]]
-    candidates = [g[iy, ix] for g in labellings]
-    errors = [float(np.square(c - expected).sum()) for c in candidates]
-    detected = candidates[int(np.argmin(errors))]
-    mean = float(np.linalg.norm(detected - expected, axis=1).mean()) * RESOLUTION_M
-    assert mean < MATCH_SQUARES * square_m, (
-        f"{view.image}: detected corners are {mean * 1e3:.1f} mm from the expected ones on average"
-    )
-    return detected * RESOLUTION_M + np.asarray(rect.origin)
-
-
-def line_residuals(points_m: np.ndarray, view: CornerView) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distances (m) of points to the TLS line of their board row, then of their column.
-
-    Returns:
-        ``residuals (2 N,)`` and ``index (2 N,)``: the corner each residual belongs to.
-    """
-    ix, iy = board_axes(view)
-    residuals, index = [], []
-    for labels in (iy, ix):
-        for k in np.unique(labels):
-            members = np.flatnonzero(labels == k)
-            q = points_m[members]
-            centred = q - q.mean(axis=0)
-            normal = np.linalg.svd(centred)[2][1]  # direction of least spread
-            residuals.append(centred @ normal)
-            index.append(members)
-    return np.concatenate(residuals), np.concatenate(index)
-
-
-def square_sizes(points_m: np.ndarray, view: CornerView) -> tuple[float, float]:
-    """Mean distance (m) between neighbouring corners along the board's x and along its y."""
-    ix, iy = board_axes(view)
-    grid = np.empty((iy.max() + 1, ix.max() + 1, 2))
-    grid[iy, ix] = points_m
-    along_x = np.linalg.norm(np.diff(grid, axis=1), axis=-1)
-    along_y = np.linalg.norm(np.diff(grid, axis=0), axis=-1)
-    return float(along_x.mean()), float(along_y.mean())
-
-
-def measure_view(
-    camera, view: CornerView, pose: np.ndarray, image: np.ndarray, square_m: float
-) -> Measurement:
-    """Rectify a view at ``pose`` and measure (a) the landing and (b) the detected lines and squares."""
-    rect = rectify(camera, view, pose, image, square_m)
-    rt = rect.camera_from_plane
-    scale = px_per_mm(camera, rt, view.board_points_m)
-    # (a) the file's corners mapped onto the plane, against the board's grid
-    landed, ok = plane_points_of_pixels(
-        camera, torch.from_numpy(view.image_points), camera_from_plane=rt
-    )
-    assert bool(ok.all()), f"{view.image}: a corner's ray misses the board plane"
-    landing = np.linalg.norm(landed[:, :2].numpy() - view.board_points_m[:, :2], axis=1) * 1e3
-    # (b) corners detected in the rectified view: rows, columns and square size
-    detected = detect_corners(rect, view, square_m)
-    lines, owner = line_residuals(detected, view)
-    sx, sy = square_sizes(detected, view)
-    return Measurement(
-        landing_mm=landing,
-        landing_px=landing * scale,
-        line_mm=lines * 1e3,
-        line_px=lines * 1e3 * scale[owner],
-        square_x_mm=sx * 1e3,
-        square_y_mm=sy * 1e3,
-        detected_m=detected,
-        rectified=rect,
-    )
 
 
 def wrong_xi(cal: Calibrated, image: str) -> tuple[UnifiedCamera, np.ndarray]:
