@@ -11,17 +11,23 @@ import argparse
 import importlib
 import sys
 
+from omnideep.commands.lightning import LIGHTNING_COMMANDS
+
 __all__ = ["main", "build_parser"]
 
 #: (subcommand, one-line help). The module is ``omnideep.commands.<subcommand>``.
 COMMANDS: tuple[tuple[str, str], ...] = (
-    ("run", "the main job on an embedded default (today: render a default building)"),
+    ("run", "the main job: a mission in an unseen building, mapping, then global localisation"),
     ("calibrate", "calibrate a catadioptric camera from checkerboard corners"),
     ("generate", "generate a simulated dataset (sharded, resumable, deterministic)"),
     ("inspect", "validate a dataset and print its statistics and checksum"),
     ("preview", "write a contact sheet of simulated frames"),
     ("labels", "self-supervised labels from depth for a dataset, with a quality report"),
-    ("bench", "benchmarks (sim: simulator throughput)"),
+    ("bench", "benchmarks (sim: simulator throughput; onnx: model latency; run: the main job over many buildings)"),
+    ("baseline", "classical baselines: fit, eval (Scorer JSON) and figures"),
+    ("export", "export a trained perception checkpoint to ONNX (with metadata, checked)"),
+    ("eval", "score an exported ONNX model on a dataset's ground truth (JSON)"),
+    ("eval-real", "evaluate models and baselines on real images (ZInD tour, OCamCalib mirror images)"),
 )
 
 
@@ -39,12 +45,19 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
         # Import a command's module only when it is the one being parsed (keeps --help fast).
         if name == chosen:
             importlib.import_module(_module_name(name)).configure(p)
+    # fit / validate / test / predict: listed here, parsed by LightningCLI (omnideep.commands.lightning).
+    for name, help_ in LIGHTNING_COMMANDS.items():
+        sub.add_parser(name, help=help_, description=help_, add_help=False)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``omnideep`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in LIGHTNING_COMMANDS:
+        from omnideep.commands.lightning import run_lightning
+
+        return run_lightning(argv[0], argv[1:])
     args = build_parser(argv).parse_args(argv)
     module = importlib.import_module(_module_name(args.command))
     return int(module.run(args) or 0)

@@ -26,9 +26,9 @@ from omnideep.data.manifest import read_manifest
 from omnideep.data.shards import read_shard
 from omnideep.frame import Frame
 from omnideep.labels.dataset import read_label_shard
-from omnideep.labels.labelset import freespace_from_semantic
+from omnideep.labels.labelset import LabelSet, freespace_from_semantic
 
-__all__ = ["LabelSource", "LABEL_SOURCES", "Targets", "LabelledDataset", "groundtruth_targets"]
+__all__ = ["LabelSource", "LABEL_SOURCES", "Targets", "LabelledDataset", "groundtruth_targets", "targets_from_labels"]
 
 LabelSource = Literal["rangecam", "omnidepth", "groundtruth"]
 #: Where pixel targets can come from.
@@ -61,12 +61,13 @@ def groundtruth_targets(frame: Frame) -> Targets:
     )
 
 
-def _source_targets(arrays: dict[str, np.ndarray], k: int, valid: np.ndarray) -> Targets:
-    semantic = arrays["semantic"][k].copy()
-    semantic[~valid] = IGNORE
-    layout = arrays["layout"][k].copy()
-    layout[~valid] = IGNORE
-    confidence = np.where(semantic != IGNORE, arrays["confidence"][k], 0.0).astype(np.float32)
+def targets_from_labels(labels: LabelSet, valid: np.ndarray) -> Targets:
+    """:class:`Targets` of a depth labeller's output (``IGNORE`` and zero confidence outside
+    the mirror annulus ``valid (H, W)``)."""
+    valid = np.asarray(valid, bool)
+    semantic = np.where(valid, labels.semantic, IGNORE).astype(np.uint8)
+    layout = np.where(valid, labels.layout, IGNORE).astype(np.uint8)
+    confidence = np.where(semantic != IGNORE, labels.confidence, 0.0).astype(np.float32)
     return Targets(semantic, layout, freespace_from_semantic(semantic), confidence)
 
 
@@ -136,7 +137,10 @@ class LabelledDataset:
                 f"{self.label_dir / Path(shard['file']).name}: {len(arrays['semantic'])} label frames "
                 f"for {len(frames)} data frames; relabel with `omnideep labels`"
             )
-        return [(f, _source_targets(arrays, k, np.asarray(f.omni_valid, bool))) for k, f in enumerate(frames)]
+        return [
+            (f, targets_from_labels(LabelSet(arrays["semantic"][k], arrays["layout"][k], arrays["confidence"][k]), f.omni_valid))
+            for k, f in enumerate(frames)
+        ]
 
     def __iter__(self) -> Iterator[tuple[Frame, Targets]]:
         """Frames in recording order (sequence by sequence), with their targets."""
