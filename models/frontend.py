@@ -26,6 +26,7 @@ from omnideep.geometry.panorama import PanoramaToOmniWarp, PolarPanoramaWarp
 from omnideep.geometry.sampling import _sample, check_image
 
 __all__ = [
+    "StagedEncoder",
     "AzimuthPadded",
     "PanoramaFrontEnd",
     "circular_azimuth_padding_",
@@ -138,6 +139,20 @@ def upsample2x_azimuth(x: torch.Tensor) -> torch.Tensor:
     width = x.shape[-1]
     up = F.interpolate(pad_azimuth(x, 1), scale_factor=2.0, mode="bilinear", align_corners=False)
     return up[..., 2 : 2 + 2 * width]
+
+
+class StagedEncoder(nn.Module):
+    """An encoder run stage by stage: subclasses set ``self.stages`` (an ``nn.ModuleList``)
+    and ``self.channels``; :meth:`forward` returns every stage's output (strides 2 to 32)."""
+
+    stages: nn.ModuleList
+
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        out = []
+        for stage in self.stages:
+            x = stage(x)
+            out.append(x)
+        return out
 
 
 class PanoramaFrontEnd(nn.Module):

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
-from omnideep.models.frontend import circular_azimuth_padding_
+from omnideep.models.frontend import StagedEncoder, circular_azimuth_padding_
 from torch import nn
 
 from omnideep.geometry.camera import CameraModel
@@ -36,7 +36,7 @@ class WholeMapAvgPool(nn.Module):
         return F.avg_pool2d(x, tuple(x.shape[2:]))
 
 
-class MobileNetV3SmallEncoder(nn.Module):
+class MobileNetV3SmallEncoder(StagedEncoder):
     """Feature maps at strides 2, 4, 8, 16, 32 of a ``(B, 3, H_p, W_p)`` panorama.
 
     Attributes:
@@ -56,13 +56,6 @@ class MobileNetV3SmallEncoder(nn.Module):
         self.channels = (16, 16, 24, 48, 96)
         circular_azimuth_padding_(self)
 
-    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
-        out = []
-        for stage in self.stages:
-            x = stage(x)
-            out.append(x)
-        return out
-
 
 def mobilenet_v3_small_perception_net(
     *,
@@ -74,15 +67,8 @@ def mobilenet_v3_small_perception_net(
     dropout: float = 0.1,
 ) -> PerceptionNet:
     """MobileNetV3-small perception network; ``width`` is the decoder's channels."""
-    from omnideep.models.perception import PerceptionNet
+    from omnideep.models.perception import build_perception_net
 
-    return PerceptionNet(
-        camera=camera.to_dict(),
-        backbone="mobilenet_v3_small",
-        width=width,
-        panorama_height=panorama_size[0],
-        panorama_width=panorama_size[1],
-        tasks=None if tasks is None else list(tasks),
-        fuzzy=fuzzy,
-        dropout=dropout,
+    return build_perception_net(
+        "mobilenet_v3_small", camera=camera, tasks=tasks, width=width, panorama_size=panorama_size, fuzzy=fuzzy, dropout=dropout
     )

@@ -42,6 +42,7 @@ LightningCLI build it from YAML and :meth:`PerceptionNet.metadata` can rebuild i
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, Literal, get_args
 
 import torch
@@ -279,3 +280,27 @@ class PerceptionNet(nn.Module):
             "num_parameters": sum(p.numel() for p in self.parameters()),
             "config": dict(self.config),
         }
+
+
+def build_perception_net(
+    backbone: Backbone,
+    *,
+    camera: CameraModel,
+    tasks: Sequence[str] | None,
+    width: int,
+    panorama_size: tuple[int, int],
+    fuzzy: bool,
+    dropout: float,
+) -> PerceptionNet:
+    """The body of the keyword-only builders (``small_perception_net`` & co.): a
+    :class:`PerceptionNet` with ``backbone`` for ``camera``."""
+    return PerceptionNet(
+        camera=camera.to_dict(),
+        backbone=backbone,
+        width=width,
+        panorama_height=panorama_size[0],
+        panorama_width=panorama_size[1],
+        tasks=None if tasks is None else list(tasks),
+        fuzzy=fuzzy,
+        dropout=dropout,
+    )

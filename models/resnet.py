@@ -9,8 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-import torch
-from omnideep.models.frontend import circular_azimuth_padding_
+from omnideep.models.frontend import StagedEncoder, circular_azimuth_padding_
 from torch import nn
 
 from omnideep.geometry.camera import CameraModel
@@ -21,7 +20,7 @@ if TYPE_CHECKING:
 __all__ = ["ResNet18Encoder", "resnet18_perception_net"]
 
 
-class ResNet18Encoder(nn.Module):
+class ResNet18Encoder(StagedEncoder):
     """Feature maps at strides 2, 4, 8, 16, 32 of a ``(B, 3, H_p, W_p)`` panorama.
 
     Attributes:
@@ -45,13 +44,6 @@ class ResNet18Encoder(nn.Module):
         self.channels = (64, 64, 128, 256, 512)
         circular_azimuth_padding_(self)
 
-    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
-        out = []
-        for stage in self.stages:
-            x = stage(x)
-            out.append(x)
-        return out
-
 
 def resnet18_perception_net(
     *,
@@ -63,15 +55,8 @@ def resnet18_perception_net(
     dropout: float = 0.1,
 ) -> PerceptionNet:
     """ResNet-18 perception network; ``width`` is the decoder's channels."""
-    from omnideep.models.perception import PerceptionNet
+    from omnideep.models.perception import build_perception_net
 
-    return PerceptionNet(
-        camera=camera.to_dict(),
-        backbone="resnet18",
-        width=width,
-        panorama_height=panorama_size[0],
-        panorama_width=panorama_size[1],
-        tasks=None if tasks is None else list(tasks),
-        fuzzy=fuzzy,
-        dropout=dropout,
+    return build_perception_net(
+        "resnet18", camera=camera, tasks=tasks, width=width, panorama_size=panorama_size, fuzzy=fuzzy, dropout=dropout
     )

@@ -156,15 +156,8 @@ def small_perception_net(
     dropout: float = 0.1,
 ) -> PerceptionNet:
     """The small CNN perception network for ``camera`` (see :class:`~omnideep.models.perception.PerceptionNet`)."""
-    from omnideep.models.perception import PerceptionNet
+    from omnideep.models.perception import build_perception_net
 
-    return PerceptionNet(
-        camera=camera.to_dict(),
-        backbone="small",
-        width=width,
-        panorama_height=panorama_size[0],
-        panorama_width=panorama_size[1],
-        tasks=None if tasks is None else list(tasks),
-        fuzzy=fuzzy,
-        dropout=dropout,
+    return build_perception_net(
+        "small", camera=camera, tasks=tasks, width=width, panorama_size=panorama_size, fuzzy=fuzzy, dropout=dropout
     )
