@@ -27,7 +27,7 @@ from omnideep.data.labelled import groundtruth_targets
 from omnideep.frame import Frame
 from omnideep.metrics import confusion, freespace_rates_from_confusion
 
-__all__ = ["Scorer", "TASKS", "REJECTION_RATES", "REJECTION_SCORES"]
+__all__ = ["Scorer", "TASKS", "REJECTION_RATES", "REJECTION_SCORES", "HEADLINE", "headline"]
 
 #: Tasks a scorer can score.
 TASKS: tuple[str, ...] = ("freespace", "semantic", "layout", "place", "door")
@@ -38,6 +38,32 @@ REJECTION_RATES: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3, 0.4)
 #: ``1 - max(P(floor), 1 - P(floor))`` from ``freespace_prob`` (the max-softmax baseline).
 REJECTION_SCORES: tuple[str, ...] = ("reject_score", "ignorance", "conflict", "confidence")
 _ROC_BINS = 200
+#: The figures a one-line summary quotes (dotted paths; ``rejection.error_at_0.2`` is the key
+#: ``"error_at_0.2"`` of ``"rejection"``).
+HEADLINE: tuple[str, ...] = (
+    "freespace.fpr",
+    "freespace.tpr",
+    "semantic.pixel_accuracy",
+    "semantic.miou",
+    "layout.pixel_accuracy",
+    "place.accuracy",
+    "door.ap",
+    "rejection.error_at_0",
+    "rejection.error_at_0.2",
+)
+
+
+def headline(result: dict[str, Any], keys: Sequence[str] = HEADLINE) -> str:
+    """``key value`` pairs of the :data:`HEADLINE` figures present in a :meth:`Scorer.result`."""
+    parts = []
+    for path in keys:
+        head, _, tail = path.partition(".")
+        group = result.get(head)
+        if not isinstance(group, dict):
+            continue
+        value = group.get(tail)
+        parts.append(f"{path} {'-' if value is None else f'{value:.3f}'}")
+    return "  ".join(parts)
 
 
 def _iou_table(m: np.ndarray, names: Sequence[str]) -> dict[str, Any]:

@@ -272,25 +272,11 @@ def run(args: argparse.Namespace) -> int:
         return 2
     atomic_write_text(args.json, json.dumps(result, indent=2, sort_keys=True) + "\n")
 
-    def get(path: str) -> str:
-        head, _, tail = path.partition(".")  # "rejection.error_at_0.2": key "error_at_0.2"
-        value = result.get(head, {}).get(tail)
-        return "-" if value is None else f"{value:.3f}"
-
-    keys = [
-        "freespace.fpr",
-        "freespace.tpr",
-        "semantic.pixel_accuracy",
-        "semantic.miou",
-        "layout.pixel_accuracy",
-        "place.accuracy",
-        "door.ap",
-        "rejection.error_at_0",
-        "rejection.error_at_0.2",
-    ]
     print(
         f"eval: {result['data']['frames']} frames, {result['latency_ms']:.1f} ms/frame (median, {args.threads} thread)"
     )
-    print("  " + "  ".join(f"{k} {get(k)}" for k in keys))
+    from omnideep.evaluation import headline
+
+    print("  " + headline(result))
     print(f"  wrote {args.json}")
     return 0

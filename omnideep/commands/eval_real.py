@@ -227,21 +227,9 @@ def _summary(name: str, result: dict[str, Any]) -> str:
     if "error" in result:
         return f"  {name}: error: {result['error']}"
 
-    def get(path: str) -> str:
-        head, _, tail = path.partition(".")
-        value = result.get(head, {}).get(tail) if isinstance(result.get(head), dict) else None
-        return "-" if value is None else f"{value:.3f}"
+    from omnideep.evaluation import HEADLINE, headline
 
-    keys = [
-        "freespace.fpr",
-        "freespace.tpr",
-        "semantic.pixel_accuracy",
-        "semantic.miou",
-        "layout.pixel_accuracy",
-        "place.accuracy",
-        "door.ap",
-    ]
-    return f"  {name}: " + "  ".join(f"{k} {get(k)}" for k in keys if k.split(".")[0] in result)
+    return f"  {name}: " + headline(result, [k for k in HEADLINE if not k.startswith("rejection")])
 
 
 def run(args: argparse.Namespace) -> int:
