@@ -323,16 +323,29 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     return ckpt
 
 
-def net_from_checkpoint(path: str | Path) -> PerceptionNet:
+def net_from_checkpoint(path: str | Path, *, camera: dict | None = None) -> PerceptionNet:
     """The trained :class:`PerceptionNet` of a :class:`PerceptionModule` checkpoint, in eval mode.
+
+    Args:
+        path: the checkpoint.
+        camera: another omni camera (a ``camera_to_dict`` dict) to rebuild the network for:
+            the learned weights work on the panorama, so only the front end's warp grids,
+            which derive from the camera, are rebuilt (a different mirror, resolution or
+            camera height, as in the ``shift`` split).
 
     Raises:
         FileNotFoundError / ValueError: missing file, not a PerceptionModule checkpoint, or
             weights that do not fit the stored network config (the message names the file).
     """
     ckpt = read_checkpoint(path)
-    net = PerceptionNet(**ckpt["net_config"])
+    config = dict(ckpt["net_config"])
+    if camera is not None:
+        config["camera"] = dict(camera)
+    net = PerceptionNet(**config)
     state = {k[len("net."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
+    if camera is not None:  # the warp grids are the new camera's, not the checkpoint's
+        ours = net.state_dict()
+        state.update({k: v for k, v in ours.items() if k.startswith("frontend.")})
     try:
         net.load_state_dict(state)
     except RuntimeError as err:

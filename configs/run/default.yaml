@@ -4,7 +4,7 @@
 # Every field: omnideep/runtime/config.py (RunConfig).
 seed: 4242
 style: office
-perception: groundtruth   # until the shipped ONNX model lands; then: onnx
+perception: onnx          # the shipped model, omnideep/assets/perception-small.onnx (MODEL_CARD.md)
 mission: >-
   follow the corridor and enter the first room on the left, then get out of the room,
   then follow the corridor until the end

@@ -28,6 +28,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--check", action="store_true", help="compare onnxruntime with torch on a random image"
     )
+    parser.add_argument(
+        "--camera", type=Path, default=None,
+        help="export for another omni camera: a camera JSON (omnideep calibrate) or a dataset folder (its manifest's rig)",
+    )
 
 
 def parity(net, path: Path, *, batch: int = 1, seed: int = 0) -> dict[str, float]:
@@ -46,12 +50,29 @@ def parity(net, path: Path, *, batch: int = 1, seed: int = 0) -> dict[str, float
     return {k: float(np.abs(got[k] - ref[k].numpy()).max()) for k in ref}
 
 
+def _camera_dict(path: Path) -> dict:
+    """The camera dict of a camera JSON file or of a dataset folder's rig."""
+    import json
+
+    if path.is_dir():
+        from omnideep.data.manifest import read_manifest
+        from omnideep.sim.simulator import RigConfig
+
+        return RigConfig.from_dict(read_manifest(path)["config"]["rig"]).camera.to_dict()
+    from omnideep.geometry.camera import camera_from_dict
+
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such camera file or dataset folder")
+    data = json.loads(path.read_text())
+    return camera_from_dict(data.get("camera", data)).to_dict()
+
+
 def run(args: argparse.Namespace) -> int:
     from omnideep.export.onnx import export_onnx
     from omnideep.models.perception_module import net_from_checkpoint
 
     try:
-        net = net_from_checkpoint(args.ckpt)
+        net = net_from_checkpoint(args.ckpt, camera=None if args.camera is None else _camera_dict(args.camera))
         path = export_onnx(net, args.out, opset=args.opset, dynamo=not args.no_dynamo)
     except (FileNotFoundError, ValueError) as e:
         print(f"export: {e}", file=sys.stderr)

@@ -147,6 +147,14 @@ def test_training_lowers_the_loss_and_the_checkpoint_rebuilds_the_net(tmp_path):
     with torch.no_grad():
         a, b = module.net(x), net(x)
     assert all(torch.allclose(a[k], b[k]) for k in a)
+    # the same weights for another camera: new warp grids, the learned weights unchanged
+    other = dict(net.config["camera"], width=net.input_size[1] + 16, height=net.input_size[0] + 16,
+                 cx=net.config["camera"]["cx"] + 8, cy=net.config["camera"]["cy"] + 8)
+    moved = net_from_checkpoint(path, camera=other)
+    assert moved.input_size == (other["height"], other["width"])
+    same = {k: v for k, v in net.state_dict().items() if not k.startswith("frontend.")}
+    assert all(torch.equal(v, moved.state_dict()[k]) for k, v in same.items())
+    assert not torch.equal(net.state_dict()["frontend.to_omni.grid"], moved.state_dict()["frontend.to_omni.grid"])
     with pytest.raises(FileNotFoundError):
         net_from_checkpoint(tmp_path / "missing.ckpt")
     with pytest.raises(ValueError, match="loss_weights"):
