@@ -176,6 +176,7 @@ def run_job(
         "mission_success": float(np.mean([b["success"] for b in behaviors])) if behaviors else 0.0,
         "behaviors": behaviors,
         "collisions": int(mission.collisions),
+        "contact_frames": int(mission.contact_frames),
         "map_iou": vision_iou.mean,
         "map_iou_free": vision_iou.free,
         "map_known_fraction": vision_iou.known_fraction,

@@ -129,6 +129,7 @@ class MissionOutcome:
     behaviors: list[dict[str, Any]] = field(default_factory=list)
     steps: int = 0
     collisions: int = 0
+    contact_frames: int = 0
     distance_m: float = 0.0
     trajectory: list[np.ndarray] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
@@ -151,9 +152,15 @@ def run_mission(
     log: Any = None,
     image_every: int = 5,
     faults: dict[str, Any] | None = None,
+    bumper_frames: int = 10,
     progress: Callable[[int, str], None] | None = None,
 ) -> MissionOutcome:
     """Drive the mission frame by frame until it finishes or ``max_steps`` frames pass.
+
+    A collision is one contact: the frames from the robot touching something until it is
+    clear again count once (``contact_frames`` counts them all). A robot held in contact for
+    ``bumper_frames`` frames in a row is stuck: the mission stops there (its remaining
+    behaviors fail) rather than push on.
 
     Args:
         world: the simulated robot.
@@ -181,6 +188,7 @@ def run_mission(
     out = MissionOutcome()
     azimuths = laser_azimuths(rig.laser)
     last_results = 0
+    contact = 0
     for step in range(max_steps):
         t = step * dt
         if spike_at is not None and step == int(spike_at):
@@ -225,8 +233,13 @@ def run_mission(
                 log.log(t, f"{report.status}: {report.message}")
         new_pose, hit = world.move(pose, command.v, command.w, dt)
         if hit:
-            out.collisions += 1
-            out.events.append({"step": step, "collision": True, "pose": pose.round(3).tolist()})
+            out.contact_frames += 1
+            contact += 1
+            if contact == 1:
+                out.collisions += 1
+                out.events.append({"step": step, "collision": True, "pose": pose.round(3).tolist()})
+        else:
+            contact = 0
         out.distance_m += float(np.hypot(*(new_pose[:2] - pose[:2])))
         pose = new_pose
         odo = odometry.update(pose, world.rng)
@@ -253,6 +266,12 @@ def run_mission(
         if progress is not None:
             progress(step, f"{report.name or 'done'} · {report.stage} · {report.status}")
         if arbiter.finished:
+            break
+        if contact >= bumper_frames:
+            out.events.append({"step": step, "status": "stuck",
+                               "message": f"held against an obstacle for {contact} frames: mission stopped"})
+            if log is not None:
+                log.log(t, f"stuck against an obstacle for {contact} frames: mission stopped", level="error")
             break
     # Behaviors never reached (time out of the mission) count as failures.
     for behavior in arbiter.mission[len(out.behaviors) :]:

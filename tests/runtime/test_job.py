@@ -123,3 +123,33 @@ def test_summary_compares_each_figure_with_its_target():
     assert s["targets"]["mission_success"]["met"] is False
     assert s["targets"]["map_iou"]["met"] is True and s["targets"]["collisions"]["met"] is True
     assert s["targets"]["kidnap_recovered_fraction"]["value"] == 0.5
+
+
+def test_a_robot_held_against_an_obstacle_stops_and_counts_one_collision():
+    from omnideep.mapping.occupancy import OccupancyGrid
+    from omnideep.mapping.semantic_map import SemanticMap
+    from omnideep.navigation.command import Command
+    from omnideep.navigation.ground_truth import GroundTruthPerception
+    from omnideep.runtime.loop import World, map_spec, run_mission, start_pose
+    from omnideep.sim.building import generate_building
+    from omnideep.sim.simulator import RigConfig, Simulator
+
+    class Forward:  # always full speed ahead: it must hit the corridor's end wall
+        mission, results, finished = [], [], False
+
+        def step(self, percept, now=None):
+            from omnideep.navigation.arbitration import Report
+
+            return Command(0.5, 0.0), Report(now or 0.0, 0, "forward", "", "running", "", None, Command(0.5, 0.0))
+
+    b = generate_building(BuildingConfig.tiny(), seed=3, style="office")
+    rig = RigConfig()
+    world = World(b, Simulator(b, rig, nthreads=1), np.random.default_rng(0))
+    spec = map_spec(b, 0.05)
+    out = run_mission(
+        world, GroundTruthPerception(b, rig.camera, rig.camera_height), Forward(), start=start_pose(b, np.random.default_rng(0)),
+        occupancy=OccupancyGrid(spec), laser_map=OccupancyGrid(spec), semantic=SemanticMap(spec), rig=rig,
+        rate_hz=5.0, max_steps=200, bumper_frames=4,
+    )
+    assert out.collisions == 1 and out.contact_frames == 4
+    assert out.events[-1]["status"] == "stuck" and out.steps < 200
