@@ -31,8 +31,8 @@ import numpy as np
 
 from omnideep.frame import Frame
 
-from ..freespace.ensemble import EnsembleConfig, ExpertEnsemble, FrameOutput
-from ..interface import Baseline
+from ..freespace.ensemble import FrameOutput
+from ..freespace.methods import EnsembleBaseline
 from .preference import PreferenceStructure, decompose, ensemble_preference
 
 __all__ = ["CLASSIFIERS", "FuzzyFreespace", "preference_of"]
@@ -66,7 +66,7 @@ def preference_of(out: FrameOutput, classifier: str, *, alpha: float = 0.2) -> P
     raise ValueError(f"unknown classifier {classifier!r} (known: {list(CLASSIFIERS)})")
 
 
-class FuzzyFreespace(Baseline):
+class FuzzyFreespace(EnsembleBaseline):
     """Floor / obstacle decisions with conflict and ignorance (see the module docstring).
 
     Args:
@@ -91,29 +91,11 @@ class FuzzyFreespace(Baseline):
         self.classifier = classifier
         self.ignorance_from = ignorance_from
         self.quantile = float(quantile)
-        self.ensemble = ExpertEnsemble(EnsembleConfig.from_dict(ensemble, source="fuzzy config"))
-        self.last: FrameOutput | None = None
+        super().__init__(**ensemble)
 
     def config(self) -> dict[str, Any]:
         return {"classifier": self.classifier, "ignorance_from": self.ignorance_from, "quantile": self.quantile,
                 **asdict(self.ensemble.config)}
-
-    def fit(self, data: Any) -> None:
-        self.fit_summary = self.ensemble.fit(data.sequences(), data.manifest, total=len(data))
-
-    def get_state(self) -> dict[str, Any]:
-        return self.ensemble.get_state()
-
-    def set_state(self, state: dict[str, Any]) -> None:
-        self.ensemble.set_state(state)
-
-    def reset(self) -> None:
-        self.ensemble.reset()
-        self.last = None
-
-    def use_camera(self, manifest: dict[str, Any]) -> None:
-        """Run on another dataset's omni camera (see :meth:`~omnideep.baselines.freespace.ensemble.ExpertEnsemble.use_camera`)."""
-        self.ensemble.use_camera(manifest)
 
     def predict(self, frame: Frame) -> dict[str, np.ndarray]:
         out = self.last = self.ensemble.step(frame)
