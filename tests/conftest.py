@@ -24,6 +24,18 @@ def realdata() -> Path:
     return path
 
 
+@pytest.fixture
+def one_torch_thread():
+    """One torch thread for the test (``pytestmark = pytest.mark.usefixtures("one_torch_thread")``):
+    on a loaded 2-core machine a second thread spins and slows tiny nets 10-100x."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session")
 def tiny_labelled_dataset(repo_root, tmp_path_factory) -> Path:
     """configs/data/tiny.yaml generated once per session (12 frames: two buildings, sequences of

@@ -23,14 +23,7 @@ from omnideep.models.perception_module import PerceptionModule, net_from_checkpo
 
 from omnideep.cli import main
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One torch thread: on a loaded 2-core machine a second thread spins and slows the nets 10-100x."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def compose(repo_root: Path, data: Path, out: Path, name: str = "multitask.yaml", *, small_net: bool = False) -> Path:

@@ -24,13 +24,7 @@ CAMERA = {"model": "unified", "width": SIZE, "height": SIZE, "cx": 15.5, "cy": 1
           "xi": 0.85, "k1": 0.0, "k2": 0.0, "r_min": 3.0, "r_max": 15.5}
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One torch thread: on a loaded 2-core machine a second thread spins and slows the tiny nets 10-100x."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _net(**kw) -> PerceptionNet:
