@@ -12,15 +12,14 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-from omnideep.baselines.interface import Baseline
 from omnideep.baselines.place.features import PlaceFeature
 from omnideep.baselines.place.svm import (
+    PlaceImageBaseline,
     expand,
     featurise,
     fit_kernel_svm,
     kernel_matrix,
     kernel_params,
-    place_images,
     svm_scores,
 )
 
@@ -76,7 +75,7 @@ def _split_member(spec: str) -> tuple[str, str]:
     return feature, kernel
 
 
-class PlaceEnsemble(Baseline):
+class PlaceEnsemble(PlaceImageBaseline):
     """Several (feature, kernel) SVMs combined by a vote or a kernel combination.
 
     Args:
@@ -168,17 +167,6 @@ class PlaceEnsemble(Baseline):
             self.weights = kernel_weights(self.accuracy, "6.6.15")
             self.svms = [fit_kernel_svm(g, y, c=self.c) for g in grams]
 
-    def fit(self, data: Any) -> None:
-        images, labels = place_images(data)
-        cam = data.manifest["camera"]
-        self.fit_images(images, labels, (float(cam["cx"]), float(cam["cy"])))
-
-    def use_camera(self, manifest: dict[str, Any]) -> None:
-        """Run on images of another camera: whole-image histograms, GIST (resized) and
-        bag-of-words vectors are normalised per image, so only the mirror centre (used by the
-        training augmentation) is updated."""
-        cam = manifest["camera"]
-        self.centre = (float(cam["cx"]), float(cam["cy"]))
 
     def predict_images(self, images) -> np.ndarray:
         """``(m,)`` place ids of ``(rgb, valid)`` images."""

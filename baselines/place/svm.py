@@ -119,7 +119,26 @@ def expand(images, labels, centre, augment: bool):
     return out, np.asarray(lab), np.asarray(src)
 
 
-class PlaceSVM(Baseline):
+class PlaceImageBaseline(Baseline):
+    """A place classifier of whole omni images: subclasses implement ``fit_images(images,
+    labels, centre)``; fitting on a dataset and moving to another camera are shared."""
+
+    centre: tuple[float, float]
+
+    def fit(self, data: Any) -> None:
+        images, labels = place_images(data)
+        cam = data.manifest["camera"]
+        self.fit_images(images, labels, (float(cam["cx"]), float(cam["cy"])))
+
+    def use_camera(self, manifest: dict[str, Any]) -> None:
+        """Run on images of another camera: whole-image histograms, GIST (resized) and
+        bag-of-words vectors are normalised per image, so only the mirror centre (used by the
+        training augmentation) is updated."""
+        cam = manifest["camera"]
+        self.centre = (float(cam["cx"]), float(cam["cy"]))
+
+
+class PlaceSVM(PlaceImageBaseline):
     """One feature (:data:`PLACE_FEATURES`) and a kernel SVM, one-vs-all.
 
     Args:
@@ -193,17 +212,6 @@ class PlaceSVM(Baseline):
         """``(m,)`` place ids of ``(rgb, valid)`` images."""
         return self.scores_images(images).argmax(axis=1)
 
-    def fit(self, data: Any) -> None:
-        images, labels = place_images(data)
-        cam = data.manifest["camera"]
-        self.fit_images(images, labels, (float(cam["cx"]), float(cam["cy"])))
-
-    def use_camera(self, manifest: dict[str, Any]) -> None:
-        """Run on images of another camera: whole-image histograms, GIST (resized) and
-        bag-of-words vectors are normalised per image, so only the mirror centre (used by the
-        training augmentation) is updated."""
-        cam = manifest["camera"]
-        self.centre = (float(cam["cx"]), float(cam["cy"]))
 
     def predict(self, frame: Frame) -> dict[str, np.ndarray]:
         s = self.scores_images([(np.asarray(frame.omni_rgb), np.asarray(frame.omni_valid, bool))])[0]
