@@ -123,7 +123,7 @@ def run_job(
         mission = run_mission(
             world, perception, arbiter, start=start, occupancy=occupancy, laser_map=laser_map,
             semantic=semantic, rig=config.rig, rate_hz=config.rate_hz, max_steps=config.max_steps,
-            log=log, image_every=config.mcap_image_every, faults=config.faults,
+            local_size=config.birdseye_size, log=log, image_every=config.mcap_image_every, faults=config.faults,
             progress=tick("mission", config.max_steps),
         )
         probs = occupancy.probabilities()

@@ -26,7 +26,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -54,13 +54,12 @@ __all__ = [
 ]
 
 
-class Perception:
+class Perception(Protocol):
     """What the loop needs of a perception: ``percept(frame) -> Percept`` (``free`` NaN where
     unknown); :class:`omnideep.runtime.perception.OnnxPerception` and
     :class:`omnideep.navigation.ground_truth.GroundTruthPerception` are two."""
 
-    def percept(self, frame: Frame) -> Percept:  # pragma: no cover - protocol
-        raise NotImplementedError
+    def percept(self, frame: Frame) -> Percept: ...
 
 
 @dataclass
@@ -149,6 +148,7 @@ def run_mission(
     rig: Any,
     rate_hz: float,
     max_steps: int,
+    local_size: tuple[int, int] = (120, 120),
     log: Any = None,
     image_every: int = 5,
     faults: dict[str, Any] | None = None,
@@ -171,6 +171,7 @@ def run_mission(
         rig: the sensor rig (laser geometry for the laser map).
         rate_hz: frames per second of the robot's clock.
         max_steps: frames at most.
+        local_size: ``(rows, cols)`` of the local grids (the laser's as the perception's).
         log: an :class:`omnideep.mapping.mcap_log.McapLog` or None.
         image_every: log every n-th omni image.
         faults: ``drop_frames`` (frame indices without a camera image) and
@@ -211,8 +212,8 @@ def run_mission(
         t3 = time.perf_counter()
         laser_map.update(
             inverse_sensor_laser(
-                frame.laser, azimuths, size=local.shape if local is not None else (120, 120),
-                resolution=percept.resolution, max_range=rig.laser.max_range, mount_x=rig.laser.mount_x,
+                frame.laser, azimuths, size=local_size, resolution=percept.resolution,
+                max_range=rig.laser.max_range, mount_x=rig.laser.mount_x,
             ),
             pose,
             percept.resolution,
