@@ -13,8 +13,10 @@ columns prediction), counted on pixels inside the mirror annulus whose target is
   thresholds: bounded memory on long validation runs) and door-state accuracy on door bins;
 * rejection (:class:`RejectionCurve`): free-space error at rejection rates 0, 0.1, ..., 0.4 and
   AURC, rejecting the pixels with the highest score first — fuzzy conflict ``I`` and
-  ignorance ``J`` of the pairwise preference head (decision by the preference rule), and
-  1 - max softmax of the free-space head — on a random subsample of pixels per image.
+  ignorance ``J`` of the pairwise preference head (decision by the preference rule), and the
+  baselines of the softmax decision: 1 - max softmax, the entropy of the free-space head
+  (nats) and, when the caller passes it, MC-dropout's predictive entropy
+  (:mod:`omnideep.models.mc_dropout`) — on a random subsample of pixels per image.
 """
 
 from __future__ import annotations
@@ -116,9 +118,10 @@ class PerceptionMetrics(nn.Module):
         tasks: the network's tasks (subset of ``freespace, semantic, layout, place, door``).
         fuzzy: the network has the free-space preference head (enables conflict / ignorance
             rejection).
+        mc_dropout: :meth:`update` receives an MC-dropout score (enables its rejection curve).
     """
 
-    def __init__(self, tasks: Sequence[str], *, fuzzy: bool = False) -> None:
+    def __init__(self, tasks: Sequence[str], *, fuzzy: bool = False, mc_dropout: bool = False) -> None:
         super().__init__()
         self.tasks = tuple(tasks)
         self.confusions = nn.ModuleDict()
@@ -132,11 +135,19 @@ class PerceptionMetrics(nn.Module):
             self.confusions["door_state"] = MulticlassConfusionMatrix(2, ignore_index=IGNORE)
         self.rejection = None
         if "freespace" in self.tasks:
-            names = ("conflict", "ignorance", "softmax") if fuzzy else ("softmax",)
+            names = ("conflict", "ignorance") if fuzzy else ()
+            names += ("softmax", "entropy") + (("mc_dropout",) if mc_dropout else ())
             self.rejection = RejectionCurve(names)
 
     @torch.no_grad()
-    def update(self, outputs: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]) -> None:
+    def update(
+        self,
+        outputs: dict[str, torch.Tensor],
+        batch: dict[str, torch.Tensor],
+        *,
+        mc_dropout: torch.Tensor | None = None,
+    ) -> None:
+        """Add a batch; ``mc_dropout (B, H, W)`` is the MC-dropout score of the free-space pixels."""
         valid = batch["valid"]
         for task in self.tasks:
             if task not in _PIXEL_CLASSES:
@@ -149,13 +160,20 @@ class PerceptionMetrics(nn.Module):
             self.door_ap.update(torch.sigmoid(outputs["door"]).reshape(-1), batch["door"].reshape(-1).long())
             self.confusions["door_state"].update(outputs["door_state"].argmax(1), batch["door_state"])
         if self.rejection is not None:
-            self._update_rejection(outputs, batch, valid)
+            self._update_rejection(outputs, batch, valid, mc_dropout)
 
-    def _update_rejection(self, outputs, batch, valid) -> None:
+    def _update_rejection(self, outputs, batch, valid, mc_dropout) -> None:
         target = batch["freespace"]
         mask = valid & (target != IGNORE)
         prob = torch.softmax(outputs["freespace"].float(), 1)
-        self.rejection.update("softmax", prob.argmax(1) != target, 1.0 - prob.max(1).values, mask)
+        wrong = prob.argmax(1) != target
+        self.rejection.update("softmax", wrong, 1.0 - prob.max(1).values, mask)
+        entropy = -(prob * torch.log(prob.clamp_min(1e-12))).sum(1)
+        self.rejection.update("entropy", wrong, entropy, mask)
+        if "mc_dropout" in self.rejection.names:
+            if mc_dropout is None:
+                raise ValueError("PerceptionMetrics(mc_dropout=True).update needs the mc_dropout score")
+            self.rejection.update("mc_dropout", wrong, mc_dropout, mask)
         if "freespace_pref" in outputs and "conflict" in self.rejection.names:
             from omnideep.fuzzy.preference import (
                 conflict,

@@ -147,6 +147,8 @@ class PerceptionModule(L.LightningModule):
         loss_weights: weight per loss name (:data:`LOSS_NAMES`); missing names weigh 1.
         door_pos_weight: BCE weight of door bins (doors cover few azimuth bins).
         scheduler: ``"onecycle"`` or ``"constant"``.
+        mc_dropout_samples: at test time, also score rejection by MC-dropout with this many
+            dropout passes per batch (``0``: off; :mod:`omnideep.models.mc_dropout`).
     """
 
     def __init__(
@@ -157,6 +159,7 @@ class PerceptionModule(L.LightningModule):
         loss_weights: dict[str, float] | None = None,
         door_pos_weight: float = 3.0,
         scheduler: Literal["onecycle", "constant"] = "onecycle",
+        mc_dropout_samples: int = 0,
     ) -> None:
         super().__init__()
         unknown = sorted(set(loss_weights or {}) - set(LOSS_NAMES))
@@ -164,6 +167,8 @@ class PerceptionModule(L.LightningModule):
             raise ValueError(f"model.loss_weights: unknown names {unknown} (known: {list(LOSS_NAMES)})")
         if scheduler not in ("onecycle", "constant"):
             raise ValueError(f"model.scheduler must be 'onecycle' or 'constant', got {scheduler!r}")
+        if mc_dropout_samples < 0 or mc_dropout_samples == 1:
+            raise ValueError(f"model.mc_dropout_samples must be 0 (off) or >= 2, got {mc_dropout_samples}")
         self.save_hyperparameters(ignore=["net"])
         self.net = net
         self.lr, self.weight_decay = lr, weight_decay
@@ -171,7 +176,8 @@ class PerceptionModule(L.LightningModule):
         self.door_pos_weight, self.scheduler = door_pos_weight, scheduler
         fuzzy = bool(net.config.get("fuzzy", False))
         self.val_metrics = PerceptionMetrics(net.tasks, fuzzy=fuzzy)
-        self.test_metrics = PerceptionMetrics(net.tasks, fuzzy=fuzzy)
+        self.mc_dropout_samples = int(mc_dropout_samples)
+        self.test_metrics = PerceptionMetrics(net.tasks, fuzzy=fuzzy, mc_dropout=self.mc_dropout_samples > 0)
 
     def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
         return self.net(image)
@@ -216,13 +222,20 @@ class PerceptionModule(L.LightningModule):
         self.log_dict({f"train/loss.{k}": v for k, v in losses.items()}, batch_size=n)
         return total
 
-    def _eval_step(self, batch: dict[str, torch.Tensor], prefix: str, metrics: PerceptionMetrics) -> None:
+    def _eval_step(
+        self, batch: dict[str, torch.Tensor], prefix: str, metrics: PerceptionMetrics, *, mc_dropout: bool = False
+    ) -> None:
         outputs = self.net(batch["image"])
         total, losses = self._losses(outputs, batch)
         n = batch["image"].shape[0]
         self.log(f"{prefix}/loss", total, prog_bar=True, batch_size=n, sync_dist=True)
         self.log_dict({f"{prefix}/loss.{k}": v for k, v in losses.items()}, batch_size=n, sync_dist=True)
-        metrics.update(outputs, batch)
+        score = None
+        if mc_dropout and "freespace" in self.net.tasks:
+            from omnideep.models.mc_dropout import mc_dropout_entropy
+
+            score = mc_dropout_entropy(self.net, batch["image"], samples=self.mc_dropout_samples)
+        metrics.update(outputs, batch, mc_dropout=score)
 
     def _eval_end(self, prefix: str, metrics: PerceptionMetrics) -> None:
         values = metrics.compute()
@@ -237,7 +250,7 @@ class PerceptionModule(L.LightningModule):
         self._eval_end("val", self.val_metrics)
 
     def test_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
-        self._eval_step(batch, "test", self.test_metrics)
+        self._eval_step(batch, "test", self.test_metrics, mc_dropout=self.mc_dropout_samples > 0)
 
     def on_test_epoch_end(self) -> None:
         self._eval_end("test", self.test_metrics)

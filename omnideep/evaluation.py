@@ -34,9 +34,13 @@ TASKS: tuple[str, ...] = ("freespace", "semantic", "layout", "place", "door")
 #: Rejection rates of the thesis's tables 3.1 and 3.2.
 REJECTION_RATES: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3, 0.4)
 #: Per-pixel rejection scores a prediction may carry (higher = less trustworthy), in the
-#: order the headline ``rejection.error_at_*`` figures prefer them; ``confidence`` is
-#: ``1 - max(P(floor), 1 - P(floor))`` from ``freespace_prob`` (the max-softmax baseline).
-REJECTION_SCORES: tuple[str, ...] = ("reject_score", "ignorance", "conflict", "confidence")
+#: order the headline ``rejection.error_at_*`` figures prefer them. ``confidence`` is
+#: ``1 - max(P(floor), 1 - P(floor))`` from ``freespace_prob`` (the max-softmax baseline) and
+#: ``entropy`` the binary entropy of ``freespace_prob`` (nats; with two classes it ranks pixels
+#: exactly as max-softmax does, so their tables agree up to ties); ``mc_dropout`` is a score
+#: the prediction carries (:mod:`omnideep.models.mc_dropout`: predictive entropy over dropout
+#: samples).
+REJECTION_SCORES: tuple[str, ...] = ("reject_score", "ignorance", "conflict", "confidence", "entropy", "mc_dropout")
 _ROC_BINS = 200
 #: The figures a one-line summary quotes (dotted paths; ``rejection.error_at_0.2`` is the key
 #: ``"error_at_0.2"`` of ``"rejection"``).
@@ -194,11 +198,15 @@ class Scorer:
             idx = self._rng.choice(idx, self.rejection_samples, replace=False)
         self._rej_errors.append(free.ravel()[idx] != gt.ravel()[idx])
         for key in REJECTION_SCORES:
-            if key == "confidence":
+            if key in ("confidence", "entropy"):
                 if "freespace_prob" not in pred:
                     continue
                 p = np.asarray(pred["freespace_prob"], np.float64).ravel()[idx]
-                score = 1.0 - np.maximum(p, 1.0 - p)
+                if key == "confidence":
+                    score = 1.0 - np.maximum(p, 1.0 - p)
+                else:
+                    q = np.clip(p, 1e-12, 1.0 - 1e-12)
+                    score = -(q * np.log(q) + (1.0 - q) * np.log1p(-q))
             elif key in pred:
                 score = np.asarray(pred[key], np.float64).ravel()[idx]
             else:

@@ -48,6 +48,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="decide free space / semantic by the preference structure",
     )
+    parser.add_argument(
+        "--mc-dropout",
+        type=Path,
+        default=None,
+        metavar="CKPT",
+        help="also score rejection by MC-dropout, running this checkpoint (the one MODEL was exported from) "
+        "with dropout on",
+    )
+    parser.add_argument("--mc-samples", type=int, default=8, help="dropout passes per frame (default 8)")
 
 
 def evaluate(
@@ -58,8 +67,16 @@ def evaluate(
     threads: int = 1,
     fuzzy_decision: bool = False,
     regions: bool = False,
+    mc_dropout: Path | None = None,
+    mc_samples: int = 8,
 ) -> dict[str, Any]:
-    """Score ``model`` on the dataset at ``data`` (see the module docstring). Returns the JSON dict."""
+    """Score ``model`` on the dataset at ``data`` (see the module docstring). Returns the JSON dict.
+
+    With ``mc_dropout`` (a training checkpoint of the same network), each frame also gets the
+    ``mc_dropout`` rejection score: the predictive entropy of ``mc_samples`` torch passes with
+    dropout on (:func:`omnideep.models.mc_dropout.mc_dropout_entropy`); the decision stays the
+    ONNX model's.
+    """
     from rich.progress import Progress
 
     from omnideep.data.labelled import LabelledDataset
@@ -79,6 +96,15 @@ def evaluate(
                 f"{model}: --regions needs a model with preference heads (freespace_pref)"
             )
         region = RegionRejection()
+    mc_net = None
+    if mc_dropout is not None:
+        from omnideep.models.perception_module import net_from_checkpoint
+
+        if not mc_dropout.is_file():
+            raise FileNotFoundError(f"{mc_dropout}: checkpoint not found (--mc-dropout)")
+        mc_net = net_from_checkpoint(mc_dropout, camera=rig.camera.to_dict())
+        if "freespace" not in mc_net.tasks:
+            raise ValueError(f"{mc_dropout}: MC-dropout scores free space, but the network has tasks {mc_net.tasks}")
     latencies = []
     total = len(dataset) if max_frames is None else min(len(dataset), max_frames)
     with Progress(transient=True) as progress:
@@ -91,6 +117,12 @@ def evaluate(
             probs = to_probabilities(logits)
             frame_probs = {k: v[0] for k, v in probs.items()}
             pred = decisions(frame_probs, fuzzy_decision=fuzzy_decision)
+            if mc_net is not None:
+                import torch
+
+                from omnideep.models.mc_dropout import mc_dropout_entropy
+
+                pred["mc_dropout"] = mc_dropout_entropy(mc_net, torch.from_numpy(x), samples=mc_samples)[0].numpy()
             scorer.update(frame, pred)
             if semantic is not None:
                 semantic.update(frame, pred)
@@ -266,6 +298,8 @@ def run(args: argparse.Namespace) -> int:
             threads=args.threads,
             fuzzy_decision=args.fuzzy_decision,
             regions=args.regions,
+            mc_dropout=args.mc_dropout,
+            mc_samples=args.mc_samples,
         )
     except (FileNotFoundError, ValueError) as e:
         print(f"eval: {e}", file=sys.stderr)

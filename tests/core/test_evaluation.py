@@ -63,6 +63,27 @@ def test_rejection_by_an_informative_score_lowers_the_error(data):
     assert rej["by"]["ignorance"]["aurc"] < rej["by"]["conflict"]["aurc"]
 
 
+def test_entropy_ranks_like_max_softmax_and_mc_dropout_is_carried(data):
+    rng = np.random.default_rng(1)
+    scorer = Scorer(["freespace"])
+    for frame, _ in data:
+        gt = groundtruth_targets(frame)
+        free = np.where(gt.freespace == 255, 0, gt.freespace).astype(np.uint8)
+        flip = rng.random(free.shape) < 0.2
+        # P(floor) near 0.5 where wrong: both two-class scores should find the errors
+        margin = np.where(flip, rng.uniform(0.0, 0.2, free.shape), rng.uniform(0.1, 0.5, free.shape))
+        prob = np.where(free == 1, 0.5 + margin, 0.5 - margin)
+        prob = np.where(flip, 1.0 - prob, prob).astype(np.float32)
+        noisy = (prob >= 0.5).astype(np.uint8)
+        scorer.update(frame, {"freespace": noisy, "freespace_prob": prob, "mc_dropout": rng.random(free.shape)})
+    by = scorer.result()["rejection"]["by"]
+    assert set(by) == {"confidence", "entropy", "mc_dropout"}
+    for rate in ("0.1", "0.2", "0.3"):
+        assert by["entropy"][f"error_at_{rate}"] == pytest.approx(by["confidence"][f"error_at_{rate}"], abs=1e-3)
+    assert by["entropy"]["error_at_0.2"] < 0.5 * by["entropy"]["error_at_0"]
+    assert by["mc_dropout"]["error_at_0.2"] == pytest.approx(by["mc_dropout"]["error_at_0"], abs=0.02)
+
+
 def test_obstacle_called_floor_is_a_false_positive(data):
     frame, _ = next(iter(data))
     gt = groundtruth_targets(frame)

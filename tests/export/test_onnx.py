@@ -130,8 +130,10 @@ def test_bench_onnx_reports_median_ms_at_1_and_2_threads(exported, tmp_path):
     assert result["median_ms"] == result["by_threads"]["1"]["median_ms"] > 0
 
 
-def test_eval_writes_the_documented_keys(exported, tiny_labelled_dataset, tmp_path):
+def test_eval_writes_the_documented_keys(net, exported, tiny_labelled_dataset, tmp_path):
     out = tmp_path / "eval.json"
+    ckpt = tmp_path / "same.ckpt"  # the weights the ONNX file was exported from, for MC-dropout
+    torch.save({"state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}, "net_config": net.config}, ckpt)
     assert (
         main(
             [
@@ -145,6 +147,10 @@ def test_eval_writes_the_documented_keys(exported, tiny_labelled_dataset, tmp_pa
                 "--max-frames",
                 "4",
                 "--regions",
+                "--mc-dropout",
+                str(ckpt),
+                "--mc-samples",
+                "2",
             ]
         )
         == 0
@@ -164,6 +170,7 @@ def test_eval_writes_the_documented_keys(exported, tiny_labelled_dataset, tmp_pa
         assert isinstance(result[head][tail], float), path
     assert "ap" in result["door"]  # None when the 4 frames see no door
     assert result["rejection"]["score"] == "ignorance"
+    assert {"ignorance", "conflict", "confidence", "entropy", "mc_dropout"} <= set(result["rejection"]["by"])
     sem = result["semantic_rejection"]
     assert sem["score"] == "ignorance" and set(sem["by"]) == {"ignorance", "conflict", "confidence"}
     assert isinstance(sem["error_at_0"], float) and isinstance(sem["error_at_0.2"], float)
