@@ -8,7 +8,8 @@ a skops file. ``--set`` overrides one of the method's settings (the value is rea
 ``eval --model MODEL --data DIR [--max-frames N] --json OUT`` runs the model along the
 dataset's sequences (reset at each sequence start, as on the robot), scores it with
 :class:`omnideep.evaluation.Scorer` against the renderer's ground truth, adds
-``ms_per_frame`` (median of predict) and writes the JSON atomically.
+``ms_per_frame`` (median of predict, wall clock) and ``cpu_ms_per_frame`` (the same in process
+CPU time, which a loaded machine does not inflate) and writes the JSON atomically.
 
 ``report --train DIR --data NAME=DIR ... --json OUT`` measures every free-space method of the
 docs in one pass (:func:`omnideep.baselines.freespace.report.freespace_report`).
@@ -39,6 +40,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     fit.add_argument("--data", type=Path, required=True, help="training dataset folder")
     fit.add_argument("--label-source", default="groundtruth", choices=("groundtruth", "rangecam", "omnidepth"))
     fit.add_argument("--max-frames", type=int, default=None, help="use at most this many frames")
+    fit.add_argument("--per-sequence", type=int, default=None, metavar="N",
+                     help="train on the first N frames of every sequence (more buildings for the same frames)")
     fit.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting of the method (repeatable; VALUE is YAML)")
     fit.add_argument("--out", type=Path, required=True, help="model file to write (.skops)")
@@ -46,6 +49,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     ev.add_argument("--model", type=Path, required=True)
     ev.add_argument("--data", type=Path, required=True, help="evaluation dataset folder")
     ev.add_argument("--max-frames", type=int, default=None)
+    ev.add_argument("--per-sequence", type=int, default=None, metavar="N",
+                    help="score only the first N frames of every sequence (a subset covering every building)")
     ev.add_argument("--json", type=Path, required=True, help="write the metrics here")
     rep = sub.add_parser("report", help="free-space tables 2.1/2.2/3.1/3.2 in one pass (JSON)")
     rep.add_argument("--task", choices=("freespace",), default="freespace")
@@ -91,7 +96,7 @@ def parse_settings(items: list[str]) -> dict[str, Any]:
 
 
 def fit_baseline(task: str, method: str | None, data: Path, label_source: str, max_frames: int | None,
-                 settings: dict[str, Any], out: Path) -> dict[str, Any]:
+                 settings: dict[str, Any], out: Path, *, per_sequence: int | None = None) -> dict[str, Any]:
     """Train and save a baseline; returns a summary."""
     from omnideep.baselines.interface import save_baseline
     from omnideep.data.labelled import LabelledDataset
@@ -104,17 +109,19 @@ def fit_baseline(task: str, method: str | None, data: Path, label_source: str, m
         model = package.METHODS[method](**settings)
     except TypeError as exc:
         raise ValueError(f"{method}: {exc}") from exc
-    dataset = LabelledDataset(data, label_source, max_frames=max_frames)
+    dataset = LabelledDataset(data, label_source, max_frames=max_frames, per_sequence=per_sequence)
     start = time.perf_counter()
     model.fit(dataset)
     seconds = time.perf_counter() - start
     info = {"path": str(data), "split": dataset.manifest.get("split"), "label_source": label_source,
-            "max_frames": max_frames, "camera": dataset.manifest.get("camera")}
+            "max_frames": max_frames, "per_sequence": per_sequence, "camera": dataset.manifest.get("camera")}
     save_baseline(model, out, data=info)
     return {"task": task, "method": method, "out": str(out), "fit_seconds": round(seconds, 2), **info}
 
 
-def evaluate_baseline(model_path: Path, data: Path, max_frames: int | None) -> dict[str, Any]:
+def evaluate_baseline(
+    model_path: Path, data: Path, max_frames: int | None, *, per_sequence: int | None = None
+) -> dict[str, Any]:
     """Run a saved baseline along a dataset's sequences and score it (see module docstring)."""
     import numpy as np
     from rich.progress import Progress
@@ -125,7 +132,7 @@ def evaluate_baseline(model_path: Path, data: Path, max_frames: int | None) -> d
 
     task = _model_task(model_path)
     model, trained_on = load_baseline(model_path, task_package(task).METHODS)
-    dataset = LabelledDataset(data, "groundtruth", max_frames=max_frames)
+    dataset = LabelledDataset(data, "groundtruth", max_frames=max_frames, per_sequence=per_sequence)
     camera = dataset.manifest.get("camera")
     camera_changed = bool(trained_on.get("camera") and camera and trained_on["camera"] != camera)
     if camera_changed:
@@ -136,21 +143,24 @@ def evaluate_baseline(model_path: Path, data: Path, max_frames: int | None) -> d
         model.use_camera(dataset.manifest)
     scorer = Scorer.for_dataset(dataset, [task])
     times: list[float] = []
+    cpu: list[float] = []
     with Progress(transient=True) as progress:
         bar = progress.add_task(f"eval {model.method}", total=len(dataset))
         for sequence in dataset.sequences():
             model.reset()
             for frame, _ in sequence:
-                start = time.perf_counter()
+                start, c0 = time.perf_counter(), time.process_time()
                 pred = model.predict(frame)
                 times.append(time.perf_counter() - start)
+                cpu.append(time.process_time() - c0)
                 scorer.update(frame, pred)
                 progress.advance(bar)
     result = scorer.result()
     result["task"], result["method"] = task, model.method
     result["ms_per_frame"] = float(np.median(times) * 1000.0) if times else None
+    result["cpu_ms_per_frame"] = float(np.median(cpu) * 1000.0) if cpu else None
     result["data"] = {"path": str(data), "split": dataset.manifest.get("split"), "max_frames": max_frames,
-                      "camera_changed": camera_changed}
+                      "per_sequence": per_sequence, "camera_changed": camera_changed}
     result["trained_on"] = {k: v for k, v in trained_on.items() if k != "camera"}
     return result
 
@@ -183,11 +193,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.action == "fit":
             summary = fit_baseline(args.task, args.method, args.data, args.label_source, args.max_frames,
-                                   parse_settings(args.settings), args.out)
+                                   parse_settings(args.settings), args.out, per_sequence=args.per_sequence)
             print(json.dumps({k: v for k, v in summary.items() if k != "camera"}, indent=2))
             return 0
         if args.action == "eval":
-            result = evaluate_baseline(args.model, args.data, args.max_frames)
+            result = evaluate_baseline(args.model, args.data, args.max_frames, per_sequence=args.per_sequence)
             text = json.dumps(result, indent=2) + "\n"
             atomic_write_text(args.json, text)
             head = {k: result.get(k) for k in ("method", "frames", "ms_per_frame")}

@@ -49,6 +49,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     runs.add_argument("--perception", choices=("onnx", "groundtruth"), default=None, help="perception source")
     runs.add_argument("--out", type=Path, default=Path("out/bench-run"), help="per-building outputs (default out/bench-run)")
     runs.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the summary as JSON")
+    from omnideep.commands import bench_perception
+
+    bench_perception.configure(sub)
 
 
 def cpu_name() -> str:
@@ -65,15 +68,23 @@ def cpu_name() -> str:
 def bench_sim(*, frames: int = 20, repeats: int = 5, seed: int = 0) -> dict[str, Any]:
     """Time the default rig on one core (see the module docstring).
 
+    Two rates, each the median over the repeats: ``frames_per_s`` divides the frames by the
+    wall-clock time (``time.perf_counter``), which on a shared machine includes waiting for
+    the core; ``frames_per_cpu_s`` divides them by the CPU time the process spent
+    (``time.process_time``, all its threads), which a loaded machine does not inflate, so
+    with one thread it is the compute cost itself. On an idle core the two agree.
+
     Args:
         frames: frames per repeat.
         repeats: timed repeats after one warm-up frame.
         seed: seed of the building and of the tour.
 
     Returns:
-        JSON-ready result: ``frames_per_s`` (median), ``frames_per_s_repeats``,
-        ``ms_per_frame`` (median), ``stages_ms`` (median per stage), ``cpu``, ``threads``,
-        ``repeats``, ``frames``, image and range camera sizes, triangles.
+        JSON-ready result: ``frames_per_s`` (median, wall clock), ``frames_per_s_repeats``,
+        ``frames_per_cpu_s`` (median, process CPU time), ``frames_per_cpu_s_repeats``,
+        ``ms_per_frame`` and ``cpu_ms_per_frame`` (medians), ``stages_ms`` (median wall ms
+        per stage), ``load_average_1min`` (before the run; ``None`` where unknown), ``cpu``,
+        ``threads``, ``repeats``, ``frames``, image and range camera sizes, triangles.
     """
     if frames < 1 or repeats < 1:
         raise ValueError(f"--frames and --repeats must be >= 1, got {frames} and {repeats}")
@@ -91,6 +102,8 @@ def bench_sim(*, frames: int = 20, repeats: int = 5, seed: int = 0) -> dict[str,
 
 
 def _time_default_rig(frames: int, repeats: int, seed: int) -> dict[str, Any]:
+    import os
+
     import numpy as np
 
     from omnideep.sim.building import BuildingConfig, generate_building
@@ -108,15 +121,22 @@ def _time_default_rig(frames: int, repeats: int, seed: int) -> dict[str, Any]:
     root = np.random.SeedSequence([seed, 0])
     poses = sequence_trajectory(building, TrajectoryConfig(num_frames=frames), seed=root).poses
     sim.render(poses[0], rng=frame_rng(root, 0))  # warm-up: caches, first-call costs
-    rates, per_frame, stages = [], [], []
+    try:
+        load: float | None = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        load = None
+    rates, cpu_rates, per_frame, cpu_per_frame, stages = [], [], [], [], []
     for _ in range(repeats):
         timings: dict[str, float] = {}
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         for k, pose in enumerate(poses):
             sim.render(pose, rng=frame_rng(root, k), timings=timings)
         dt = time.perf_counter() - t0
+        dc = max(time.process_time() - c0, 1e-9)
         rates.append(len(poses) / dt)
+        cpu_rates.append(len(poses) / dc)
         per_frame.append(dt * 1e3 / len(poses))
+        cpu_per_frame.append(dc * 1e3 / len(poses))
         stages.append({key: v / len(poses) for key, v in timings.items()})
     stage_names = sorted({k for s in stages for k in s})
     camera = rig.camera
@@ -124,7 +144,11 @@ def _time_default_rig(frames: int, repeats: int, seed: int) -> dict[str, Any]:
         "benchmark": "sim",
         "frames_per_s": statistics.median(rates),
         "frames_per_s_repeats": rates,
+        "frames_per_cpu_s": statistics.median(cpu_rates),
+        "frames_per_cpu_s_repeats": cpu_rates,
         "ms_per_frame": statistics.median(per_frame),
+        "cpu_ms_per_frame": statistics.median(cpu_per_frame),
+        "load_average_1min": load,
         "stages_ms": {k: statistics.median(s.get(k, 0.0) for s in stages) for k in stage_names},
         "repeats": repeats,
         "frames": len(poses),
@@ -209,6 +233,10 @@ def _load_average() -> float | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.benchmark in ("perception", "report"):
+        from omnideep.commands import bench_perception
+
+        return bench_perception.run_perception(args) if args.benchmark == "perception" else bench_perception.run_report(args)
     if args.benchmark == "onnx":
         return _run_onnx(args)
     if args.benchmark == "run":

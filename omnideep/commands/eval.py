@@ -8,7 +8,8 @@ scores it on the renderer's ground truth with :class:`omnideep.evaluation.Scorer
 Scorer's nested result (``freespace.fpr``, ``freespace.tpr``, ``semantic.pixel_accuracy``,
 ``semantic.miou``, ``layout.pixel_accuracy``, ``place.accuracy``, ``door.ap``,
 ``rejection.error_at_0``, ``rejection.error_at_0.2``, ...) plus ``latency_ms`` (median
-milliseconds per frame of the model call), ``semantic_rejection`` (the same rejection table on
+milliseconds per frame of the model call; ``latency_cpu_ms`` the same in process CPU time, which a
+loaded machine does not inflate), ``semantic_rejection`` (the same rejection table on
 the semantic decision, by the fuzzy ignorance / conflict of ``semantic_pref`` or max-softmax:
 :class:`SemanticRejection`), ``model`` (its metadata) and ``data``.
 """
@@ -36,6 +37,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--max-frames", type=int, default=None, help="score only the first N frames"
+    )
+    parser.add_argument(
+        "--per-sequence", type=int, default=None, metavar="N",
+        help="score only the first N frames of every sequence (a subset covering every building)",
     )
     parser.add_argument("--threads", type=int, default=1, help="onnxruntime threads (default 1)")
     parser.add_argument(
@@ -69,6 +74,7 @@ def evaluate(
     regions: bool = False,
     mc_dropout: Path | None = None,
     mc_samples: int = 8,
+    per_sequence: int | None = None,
 ) -> dict[str, Any]:
     """Score ``model`` on the dataset at ``data`` (see the module docstring). Returns the JSON dict.
 
@@ -84,7 +90,7 @@ def evaluate(
     from omnideep.export.runtime import PerceptionRuntime, decisions, to_probabilities
     from omnideep.sim.simulator import RigConfig
 
-    dataset = LabelledDataset(data, "groundtruth", max_frames=max_frames)
+    dataset = LabelledDataset(data, "groundtruth", max_frames=max_frames, per_sequence=per_sequence)
     rig = RigConfig.from_dict(dataset.manifest["config"]["rig"])
     runtime = PerceptionRuntime(model, camera=rig.camera, threads=threads)
     scorer = Scorer.for_dataset(dataset, runtime.tasks)
@@ -105,15 +111,16 @@ def evaluate(
         mc_net = net_from_checkpoint(mc_dropout, camera=rig.camera.to_dict())
         if "freespace" not in mc_net.tasks:
             raise ValueError(f"{mc_dropout}: MC-dropout scores free space, but the network has tasks {mc_net.tasks}")
-    latencies = []
-    total = len(dataset) if max_frames is None else min(len(dataset), max_frames)
+    latencies, cpu = [], []
+    total = len(dataset)
     with Progress(transient=True) as progress:
         job = progress.add_task(f"eval {model.name}", total=total)
         for frame, _targets in dataset:
             x, _ = runtime.prepare(frame.omni_rgb)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             logits = runtime.logits(x)
             latencies.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.process_time() - c0) * 1e3)
             probs = to_probabilities(logits)
             frame_probs = {k: v[0] for k, v in probs.items()}
             pred = decisions(frame_probs, fuzzy_decision=fuzzy_decision)
@@ -137,6 +144,7 @@ def evaluate(
     if region is not None:
         result["region_rejection"] = region.result()
     result["latency_ms"] = statistics.median(latencies)
+    result["latency_cpu_ms"] = statistics.median(cpu)
     result["threads"] = threads
     result["model"] = {k: v for k, v in runtime.metadata.items() if k != "camera"} | {
         "path": str(model)
@@ -300,6 +308,7 @@ def run(args: argparse.Namespace) -> int:
             regions=args.regions,
             mc_dropout=args.mc_dropout,
             mc_samples=args.mc_samples,
+            per_sequence=args.per_sequence,
         )
     except (FileNotFoundError, ValueError) as e:
         print(f"eval: {e}", file=sys.stderr)

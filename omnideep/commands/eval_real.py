@@ -113,12 +113,13 @@ def score_model(model: Path, frames: list[Any], camera: Any, *, threads: int = 1
     runtime = PerceptionRuntime(model, camera=camera, threads=threads)
     scorer = Scorer(runtime.tasks)  # door visibility is checked on the layout by the converter
     semantic = SemanticRejection() if "semantic" in runtime.tasks else None
-    latencies = []
+    latencies, cpu = [], []
     for frame in frames:
         x, _ = runtime.prepare(frame.omni_rgb)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         logits = runtime.logits(x)
         latencies.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
         pred = decisions({k: v[0] for k, v in to_probabilities(logits).items()})
         pred.pop("door_state", None)  # ZInD does not annotate door states
         scorer.update(frame, pred)
@@ -128,6 +129,7 @@ def score_model(model: Path, frames: list[Any], camera: Any, *, threads: int = 1
     if semantic is not None:
         result["semantic_rejection"] = semantic.result()
     result["latency_ms"] = statistics.median(latencies)
+    result["latency_cpu_ms"] = statistics.median(cpu)
     result["threads"] = threads
     result["model"] = {k: v for k, v in runtime.metadata.items() if k != "camera"} | {
         "path": str(model)
@@ -151,17 +153,19 @@ def score_baseline(path: Path, frames: list[Any], camera: Any) -> dict[str, Any]
             f"{path}: trained for camera {trained_camera}, the converted frames have {camera.to_dict()}"
         )
     scorer = Scorer([task])
-    times = []
+    times, cpu = [], []
     for frame in frames:
         model.reset()  # every panorama is a sequence of one frame
-        start = time.perf_counter()
+        start, c0 = time.perf_counter(), time.process_time()
         pred = model.predict(frame)
         times.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - c0)
         pred.pop("door_state", None)
         scorer.update(frame, pred)
     result = scorer.result()
     result["task"], result["method"] = task, model.method
     result["ms_per_frame"] = float(np.median(times) * 1000.0) if times else None
+    result["cpu_ms_per_frame"] = float(np.median(cpu) * 1000.0) if cpu else None
     result["trained_on"] = {k: v for k, v in trained_on.items() if k != "camera"}
     return result
 

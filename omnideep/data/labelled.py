@@ -79,13 +79,22 @@ class LabelledDataset:
         label_source: ``"groundtruth"``, ``"rangecam"`` or ``"omnidepth"``; the latter two need
             ``omnideep labels --data ROOT --source S`` to have run.
         max_frames: stop after this many frames (whole sequences are not guaranteed).
+        per_sequence: keep only the first this many frames of every sequence (a subset that
+            still covers every building; each kept run is contiguous, as on the robot).
 
     Raises:
         ValueError: unknown source, incomplete dataset, or missing label shards (the message
             names the folder and the command that makes them).
     """
 
-    def __init__(self, root: str | Path, label_source: LabelSource = "groundtruth", *, max_frames: int | None = None) -> None:
+    def __init__(
+        self,
+        root: str | Path,
+        label_source: LabelSource = "groundtruth",
+        *,
+        max_frames: int | None = None,
+        per_sequence: int | None = None,
+    ) -> None:
         if label_source not in LABEL_SOURCES:
             raise ValueError(f"unknown label_source {label_source!r} (known: {list(LABEL_SOURCES)})")
         self.root = Path(root)
@@ -94,6 +103,9 @@ class LabelledDataset:
         if not self.manifest.get("complete", False):
             raise ValueError(f"{self.root}: the dataset is incomplete (missing shards {self.manifest.get('missing_shards')})")
         self.max_frames = max_frames
+        if per_sequence is not None and per_sequence < 1:
+            raise ValueError(f"per_sequence must be >= 1, got {per_sequence}")
+        self.per_sequence = per_sequence
         if label_source != "groundtruth":
             labels = self.label_dir
             missing = [s["index"] for s in self.shards if not (labels / Path(s["file"]).name).is_file()]
@@ -124,6 +136,8 @@ class LabelledDataset:
 
     def __len__(self) -> int:
         total = int(self.manifest["counts"]["frames"])
+        if self.per_sequence is not None:
+            total = sum(min(int(q["frames"]), self.per_sequence) for q in self.manifest["sequences"])
         return total if self.max_frames is None else min(total, self.max_frames)
 
     def read(self, shard: dict) -> list[tuple[Frame, Targets]]:
@@ -145,10 +159,16 @@ class LabelledDataset:
     def __iter__(self) -> Iterator[tuple[Frame, Targets]]:
         """Frames in recording order (sequence by sequence), with their targets."""
         seen = 0
+        taken: dict[int, int] = {}
         for shard in self.shards:
             for item in self.read(shard):
                 if self.max_frames is not None and seen >= self.max_frames:
                     return
+                if self.per_sequence is not None:
+                    sequence = int(item[0].sequence)
+                    if taken.get(sequence, 0) >= self.per_sequence:
+                        continue
+                    taken[sequence] = taken.get(sequence, 0) + 1
                 yield item
                 seen += 1
 

@@ -45,6 +45,18 @@ def test_max_frames(tiny_labelled_dataset):
     assert len(list(LabelledDataset(tiny_labelled_dataset, "groundtruth", max_frames=5))) == 5
 
 
+def test_per_sequence_keeps_the_first_frames_of_every_sequence(tiny_labelled_dataset):
+    data = LabelledDataset(tiny_labelled_dataset, "groundtruth", per_sequence=2)
+    runs = list(data.sequences())
+    assert len(data) == 4 and [len(r) for r in runs] == [2, 2]
+    assert [r[0][0].sequence for r in runs] == [0, 1]
+    full = list(LabelledDataset(tiny_labelled_dataset, "groundtruth"))
+    assert runs[1][0][0].time == full[6][0].time  # the second sequence starts at its first frame
+    assert len(LabelledDataset(tiny_labelled_dataset, "groundtruth", per_sequence=2, max_frames=3)) == 3
+    with pytest.raises(ValueError, match="per_sequence"):
+        LabelledDataset(tiny_labelled_dataset, "groundtruth", per_sequence=0)
+
+
 def test_missing_labels_name_the_command(tiny_labelled_dataset, tmp_path):
     copy = tmp_path / "d"
     shutil.copytree(tiny_labelled_dataset, copy)
