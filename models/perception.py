@@ -42,6 +42,7 @@ LightningCLI build it from YAML and :meth:`PerceptionNet.metadata` can rebuild i
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any, Literal, get_args
 
@@ -128,6 +129,12 @@ class PerceptionNet(nn.Module):
         fuzzy: add the pairwise preference heads of free space and semantic (when those tasks
             are requested).
         dropout: dropout before every classifier (MC-dropout keeps it active at test time).
+        azimuth_encoding: give the pixel heads each column's azimuth: ``(cos a, sin a)`` is
+            appended to the decoded map and mixed in by one more depthwise-separable block.
+            Circular padding makes the network equivariant to azimuth turns, so without it a
+            wall looks the same at every azimuth and the heads cannot tell a robot-frame
+            plane-x wall from a plane-y one (surface layout); the encoding breaks that symmetry
+            where the task needs it.
     """
 
     def __init__(
@@ -141,6 +148,7 @@ class PerceptionNet(nn.Module):
         tasks: list[str] | None = None,
         fuzzy: bool = True,
         dropout: float = 0.1,
+        azimuth_encoding: bool = False,
     ) -> None:
         super().__init__()
         tasks = list(ALL_TASKS) if tasks is None else list(tasks)
@@ -165,6 +173,8 @@ class PerceptionNet(nn.Module):
             "fuzzy": bool(fuzzy),
             "dropout": float(dropout),
         }
+        if azimuth_encoding:  # only when on, so that older checkpoints' configs stay valid
+            self.config["azimuth_encoding"] = True
 
         self.encoder, decoder_channels = _encoder(backbone, int(width))
         stride = 2 ** len(self.encoder.channels)
@@ -194,6 +204,16 @@ class PerceptionNet(nn.Module):
         self.pixel_heads = (
             PixelHeads(decoder_channels, pixel_outputs, dropout=dropout) if pixel_outputs else None
         )
+        self.azimuth_mixer = None
+        if azimuth_encoding and pixel_outputs:
+            from omnideep.models.frontend import circular_azimuth_padding_
+            from omnideep.models.small_cnn import DSConv
+
+            h, w = panorama_height // 2, panorama_width // 2  # the decoded map (stride 2)
+            azimuth = math.pi - 2.0 * math.pi * (torch.arange(w, dtype=torch.float32) + 0.5) / w
+            code = torch.stack([torch.cos(azimuth), torch.sin(azimuth)]).view(1, 2, 1, w).expand(1, 2, h, w)
+            self.register_buffer("azimuth_code", code.contiguous(), persistent=False)
+            self.azimuth_mixer = circular_azimuth_padding_(DSConv(decoder_channels + 2, decoder_channels))
         self.place_head = (
             PlaceHead(self.encoder.channels[-1], len(PLACE), dropout=dropout)
             if "place" in self.tasks
@@ -238,7 +258,11 @@ class PerceptionNet(nn.Module):
         if self.pixel_heads is not None:
             # Stride-2 logits straight to the omni image: the warp's bilinear sampling upsamples.
             # All outputs in one warp: its cost is mostly per output pixel, not per channel.
-            heads = self.pixel_heads(decoded)
+            pixel_in = decoded
+            if self.azimuth_mixer is not None:
+                code = self.azimuth_code.expand(decoded.shape[0], -1, -1, -1)
+                pixel_in = self.azimuth_mixer(torch.cat([decoded, code], dim=1))
+            heads = self.pixel_heads(pixel_in)
             omni = self.frontend.omni(torch.cat(list(heads.values()), dim=1))
             start = 0
             for name, logits in heads.items():

@@ -198,3 +198,26 @@ def test_unmasked_back_warp_equals_the_masked_one():
     assert torch.all(out[:, :, ~front.to_omni.valid] == 0) and torch.all(
         out[:, :, front.to_omni.valid] > 0
     )
+
+
+def test_azimuth_encoding_lets_pixel_heads_see_the_heading_and_keeps_place_invariant():
+    torch.manual_seed(0)
+    net = PerceptionNet(camera=CAMERA.to_dict(), width=8, panorama_height=16, panorama_width=64,
+                        azimuth_encoding=True).eval()
+    assert net.config["azimuth_encoding"] is True and net.azimuth_code.shape == (1, 2, 8, 32)
+    x = torch.rand(2, 3, 64, 64)
+    with torch.no_grad():
+        out, out_rot = net(x), net(_rot90(x))
+    assert out["layout"].shape == (2, 3, 64, 64)
+    torch.testing.assert_close(out_rot["place"], out["place"], atol=1e-4, rtol=0)
+    torch.testing.assert_close(out_rot["door"], torch.roll(out["door"], -16, -1), atol=1e-4, rtol=0)
+    # the pixel heads now depend on where the robot faces: no longer equivariant
+    assert (out_rot["layout"] - _rot90(out["layout"])).abs().max() > 1e-3
+    # the config rebuilds the same network (the code is a non-persistent buffer)
+    again = PerceptionNet(**net.config).eval()
+    again.load_state_dict(net.state_dict())
+    assert "azimuth_code" not in net.state_dict()
+    with torch.no_grad():
+        torch.testing.assert_close(again(x)["layout"], out["layout"])
+    plain = PerceptionNet(camera=CAMERA.to_dict(), width=8, panorama_height=16, panorama_width=64)
+    assert "azimuth_encoding" not in plain.config and plain.azimuth_mixer is None
