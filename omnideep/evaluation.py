@@ -37,9 +37,9 @@ REJECTION_RATES: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3, 0.4)
 #: order the headline ``rejection.error_at_*`` figures prefer them. ``confidence`` is
 #: ``1 - max(P(floor), 1 - P(floor))`` from ``freespace_prob`` (the max-softmax baseline) and
 #: ``entropy`` the binary entropy of ``freespace_prob`` (nats; with two classes it ranks pixels
-#: exactly as max-softmax does, so their tables agree up to ties); ``mc_dropout`` is a score
-#: the prediction carries (:mod:`omnideep.models.mc_dropout`: predictive entropy over dropout
-#: samples).
+#: exactly as max-softmax does, and ties are rejected fractionally, so their tables agree);
+#: ``mc_dropout`` is a score the prediction carries (:mod:`omnideep.models.mc_dropout`:
+#: predictive entropy over dropout samples).
 REJECTION_SCORES: tuple[str, ...] = ("reject_score", "ignorance", "conflict", "confidence", "entropy", "mc_dropout")
 _ROC_BINS = 200
 #: The figures a one-line summary quotes (dotted paths; ``rejection.error_at_0.2`` is the key

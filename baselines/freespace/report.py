@@ -22,13 +22,14 @@ from rich.progress import Progress
 from omnideep.classes import IGNORE
 from omnideep.data.labelled import LabelledDataset, groundtruth_targets
 from omnideep.evaluation import Scorer
+from omnideep.fuzzy.rejection import joint_error_at_rejection
 
 from ..uncertainty.fuzzy import preference_of
 from .ensemble import COMBINERS, EXPERTS, EnsembleConfig, ExpertEnsemble
 from .methods import freespace_outputs
 from .online import OnlineSelection
 
-__all__ = ["FUZZY_VARIANTS", "joint_rejection_table", "freespace_report"]
+__all__ = ["FUZZY_VARIANTS", "joint_rejection_table", "freespace_report", "score_ensemble"]
 
 #: Table 3.1 / 3.2 variants: name -> (classifier, ignorance taken from).
 FUZZY_VARIANTS: dict[str, tuple[str, str | None]] = {
@@ -47,20 +48,11 @@ def joint_rejection_table(errors: np.ndarray, conflict: np.ndarray, ignorance: n
                           rates: tuple[float, ...] = _RATES) -> dict[str, dict[str, float]]:
     """Table 3.2: the error on the samples left after rejecting the fraction ``c`` with the
     highest conflict and the fraction ``i`` with the highest ignorance (``"conflict c"`` ->
-    ``"ignorance i"`` -> error)."""
-    n = len(errors)
-    rank_c = np.empty(n, np.int64)
-    rank_c[np.argsort(-conflict, kind="stable")] = np.arange(n)
-    rank_i = np.empty(n, np.int64)
-    rank_i[np.argsort(-ignorance, kind="stable")] = np.arange(n)
-    table: dict[str, dict[str, float]] = {}
-    for c in rates:
-        row = {}
-        for i in rates:
-            keep = (rank_c >= round(c * n)) & (rank_i >= round(i * n))
-            row[f"ignorance {i:g}"] = float(errors[keep].mean()) if keep.any() else float("nan")
-        table[f"conflict {c:g}"] = row
-    return table
+    ``"ignorance i"`` -> error). Ties at a threshold are rejected fractionally
+    (:func:`omnideep.fuzzy.rejection.acceptance`), so a margin (``c`` or ``i`` = 0) is exactly
+    the :class:`~omnideep.evaluation.Scorer` curve of the other score on the same samples."""
+    joint = joint_error_at_rejection(errors, conflict, ignorance, rates, rates)
+    return {f"conflict {c:g}": {f"ignorance {i:g}": joint[(float(c), float(i))] for i in rates} for c in rates}
 
 
 def _summary(result: dict[str, Any]) -> dict[str, Any]:
@@ -125,61 +117,90 @@ def freespace_report(
                                                    "label_source": label_source, "max_frames": max_train,
                                                    "camera": data.manifest.get("camera")})
     report: dict[str, Any] = {"fit": fit, "splits": {}}
-    rng = np.random.default_rng(0)
     for split, root in evaluations.items():
         dataset = LabelledDataset(root, "groundtruth", max_frames=max_frames)
         if not ensemble_outputs:
             online_result, candidates = _online(data, dataset, split)
             report["splits"][split] = {"methods": {"online": online_result}, "online_candidates": candidates}
             continue
-        trained_camera = (ensemble.camera, ensemble.camera_height)
-        ensemble.use_camera(dataset.manifest)  # a split may have another camera (shift: 320 x 320)
-        outputs = (*EXPERTS, *COMBINERS)
-        scorers = {name: Scorer.for_dataset(dataset, ["freespace"]) for name in (*outputs, *FUZZY_VARIANTS)}
-        joint: dict[str, list[np.ndarray]] = {k: [] for k in ("pixel_err", "pixel_I", "pixel_J", "ws_err", "ws_I", "ws_J")}
-        step_ms, fuzzy_ms = [], []
-        with Progress(transient=True) as progress:
-            bar = progress.add_task(f"ensemble on {split}", total=len(dataset))
-            for sequence in dataset.sequences():
-                ensemble.reset()
-                for frame, _ in sequence:
-                    t0 = time.perf_counter()
-                    out = ensemble.step(frame)
-                    step_ms.append((time.perf_counter() - t0) * 1000)
-                    for name in outputs:
-                        scorers[name].update(frame, freespace_outputs(out.prob[name], out.valid))
-                    t0 = time.perf_counter()
-                    structures = {c: preference_of(out, c) for c in ("hs", "region_growing", "watershed", "graph", "pixel")}
-                    fuzzy_ms.append((time.perf_counter() - t0) * 1000 / len(structures))
-                    for name, (cls, ign_from) in FUZZY_VARIANTS.items():
-                        ps = structures[cls]
-                        ignorance = structures[ign_from].ignorance if ign_from else ps.ignorance
-                        scorers[name].update(frame, {"freespace": (ps.prefers_i() & out.valid).astype(np.uint8),
-                                                     "conflict": ps.conflict, "ignorance": ignorance})
-                    gt = groundtruth_targets(frame).freespace
-                    idx = np.flatnonzero(out.valid.ravel() & (gt.ravel() != IGNORE))
-                    idx = rng.choice(idx, min(samples_per_frame, idx.size), replace=False)
-                    for key, cls in (("pixel", "pixel"), ("ws", "watershed")):
-                        ps = structures[cls]
-                        joint[f"{key}_err"].append(ps.prefers_i().ravel()[idx] != (gt.ravel()[idx] == 1))
-                        joint[f"{key}_I"].append(ps.conflict.ravel()[idx])
-                        joint[f"{key}_J"].append(ps.ignorance.ravel()[idx])
-                    progress.advance(bar)
-        ms = float(np.median(step_ms))
-        methods = {name: {**_summary(scorers[name].result()), "ms_per_frame": ms} for name in outputs}
-        fuzzy = {name: {**_summary(scorers[name].result()), "ms_per_frame": ms + float(np.median(fuzzy_ms))}
-                 for name in FUZZY_VARIANTS}
-        cat = {k: np.concatenate(v) for k, v in joint.items()}
-        tables = {
-            "pixel-wise": joint_rejection_table(cat["pixel_err"], cat["pixel_I"], cat["pixel_J"]),
-            "region-wise": joint_rejection_table(cat["ws_err"], cat["ws_I"], cat["ws_J"]),
-        }
-        entry: dict[str, Any] = {"frames": len(step_ms), "methods": methods, "fuzzy": fuzzy, "joint": tables,
-                                 "camera_changed": (ensemble.camera, ensemble.camera_height) != trained_camera}
+        entry = score_ensemble(ensemble, dataset, split, samples_per_frame=samples_per_frame)
         if online:
             entry["methods"]["online"], entry["online_candidates"] = _online(data, dataset, split)
         report["splits"][split] = entry
     return report
+
+
+def _largest_tie(scores: np.ndarray) -> float:
+    """The share of the samples holding the most frequent score value."""
+    _, counts = np.unique(scores, return_counts=True)
+    return float(counts.max() / scores.size)
+
+
+def score_ensemble(ensemble: ExpertEnsemble, dataset: LabelledDataset, split: str = "eval", *,
+                   samples_per_frame: int = 4096) -> dict[str, Any]:
+    """Run a fitted ensemble along ``dataset``'s sequences and score every output.
+
+    The joint table (3.2) is computed from the very pixels the rejection curves of the
+    :class:`~omnideep.evaluation.Scorer` sample (same seed, same per-frame draw), so its
+    margins are those curves.
+
+    Returns:
+        ``frames``, ``methods`` (table 2.1), ``fuzzy`` (table 3.1), ``joint`` (table 3.2),
+        ``ties`` (per joint table, the share of samples in the largest tie group of conflict and
+        of ignorance: beyond that rejection fraction a score no longer ranks, and the
+        fractional tie rule of :func:`omnideep.fuzzy.rejection.acceptance` applies) and
+        ``camera_changed``.
+    """
+    trained_camera = (ensemble.camera, ensemble.camera_height)
+    ensemble.use_camera(dataset.manifest)  # a split may have another camera (shift: 320 x 320)
+    outputs = (*EXPERTS, *COMBINERS)
+    scorers = {name: Scorer.for_dataset(dataset, ["freespace"], rejection_samples=samples_per_frame, seed=0)
+               for name in (*outputs, *FUZZY_VARIANTS)}
+    rng = np.random.default_rng(0)  # the Scorer's draw (Scorer._update_rejection), pixel for pixel
+    joint: dict[str, list[np.ndarray]] = {k: [] for k in ("pixel_err", "pixel_I", "pixel_J", "ws_err", "ws_I", "ws_J")}
+    step_ms, fuzzy_ms = [], []
+    with Progress(transient=True) as progress:
+        bar = progress.add_task(f"ensemble on {split}", total=len(dataset))
+        for sequence in dataset.sequences():
+            ensemble.reset()
+            for frame, _ in sequence:
+                t0 = time.perf_counter()
+                out = ensemble.step(frame)
+                step_ms.append((time.perf_counter() - t0) * 1000)
+                for name in outputs:
+                    scorers[name].update(frame, freespace_outputs(out.prob[name], out.valid))
+                t0 = time.perf_counter()
+                structures = {c: preference_of(out, c) for c in ("hs", "region_growing", "watershed", "graph", "pixel")}
+                fuzzy_ms.append((time.perf_counter() - t0) * 1000 / len(structures))
+                decisions = {c: (ps.prefers_i() & out.valid).astype(np.uint8) for c, ps in structures.items()}
+                for name, (cls, ign_from) in FUZZY_VARIANTS.items():
+                    ps = structures[cls]
+                    ignorance = structures[ign_from].ignorance if ign_from else ps.ignorance
+                    scorers[name].update(frame, {"freespace": decisions[cls], "conflict": ps.conflict, "ignorance": ignorance})
+                gt = groundtruth_targets(frame).freespace.ravel()
+                idx = np.flatnonzero(np.asarray(frame.omni_valid, bool).ravel() & (gt != IGNORE))
+                if idx.size == 0:
+                    progress.advance(bar)
+                    continue
+                if idx.size > samples_per_frame:
+                    idx = rng.choice(idx, samples_per_frame, replace=False)
+                for key, cls in (("pixel", "pixel"), ("ws", "watershed")):
+                    ps = structures[cls]
+                    joint[f"{key}_err"].append(decisions[cls].ravel()[idx] != gt[idx])
+                    joint[f"{key}_I"].append(ps.conflict.ravel()[idx])
+                    joint[f"{key}_J"].append(ps.ignorance.ravel()[idx])
+                progress.advance(bar)
+    ms = float(np.median(step_ms))
+    methods = {name: {**_summary(scorers[name].result()), "ms_per_frame": ms} for name in outputs}
+    fuzzy = {name: {**_summary(scorers[name].result()), "ms_per_frame": ms + float(np.median(fuzzy_ms))}
+             for name in FUZZY_VARIANTS}
+    cat = {k: np.concatenate(v) for k, v in joint.items()}
+    tables, ties = {}, {}
+    for table, key in (("pixel-wise", "pixel"), ("region-wise", "ws")):
+        tables[table] = joint_rejection_table(cat[f"{key}_err"], cat[f"{key}_I"], cat[f"{key}_J"])
+        ties[table] = {"conflict": _largest_tie(cat[f"{key}_I"]), "ignorance": _largest_tie(cat[f"{key}_J"])}
+    return {"frames": len(step_ms), "methods": methods, "fuzzy": fuzzy, "joint": tables, "ties": ties,
+            "camera_changed": (ensemble.camera, ensemble.camera_height) != trained_camera}
 
 
 def _online(train: LabelledDataset, dataset: LabelledDataset, split: str) -> tuple[dict[str, Any], dict[str, Any]]:

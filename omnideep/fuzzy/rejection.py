@@ -13,10 +13,20 @@ leaves an error rate on the rest (thesis tables 3.1 and 3.2: ``alpha`` in 0, 0.1
   ``alpha``-quantile (0.2: the 20 % lowest ignored) of a per-pixel value over its region
   (superpixel or watershed basin).
 
-Queries with equal scores are accepted or rejected together in :func:`risk_coverage` and
-:func:`aurc`; :func:`error_at_rejection` breaks ties by order of appearance (a stable sort), so
-it rejects exactly ``round(alpha n)`` queries. Inputs may be numpy arrays or torch tensors
-(any shape; they are flattened); results are numpy / floats.
+Ties. Uncertainty scores tie heavily (a region quantile gives one score to a whole region;
+conflict is exactly 0 wherever one membership is 0), so which of several equal-score queries
+a rejection takes must be defined, not left to the order the queries were collected in.
+:func:`acceptance` defines it once for everything here: the queries scoring above the
+rejection threshold are rejected, those below accepted, and the tie group *at* the threshold
+is rejected fractionally, each of its queries accepted with weight ``kept / group size``.
+That is the expectation of rejecting the tie group's share uniformly at random, computed
+exactly (no generator), and it does not depend on the order of the queries.
+:func:`error_at_rejection` and :func:`joint_error_at_rejection` (two scores, both fractions
+rejected) weigh the errors by it; :func:`risk_coverage` and :func:`aurc` accept a tie group
+together (their points are the group ends, where the weights are 0 or 1).
+
+Inputs may be numpy arrays or torch tensors (any shape; they are flattened); results are
+numpy / floats.
 """
 
 from __future__ import annotations
@@ -26,7 +36,15 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-__all__ = ["REJECTION_RATES", "aurc", "error_at_rejection", "region_quantile", "risk_coverage"]
+__all__ = [
+    "REJECTION_RATES",
+    "acceptance",
+    "aurc",
+    "error_at_rejection",
+    "joint_error_at_rejection",
+    "region_quantile",
+    "risk_coverage",
+]
 
 #: The thesis's rejection rates (tables 3.1, 3.2).
 REJECTION_RATES: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3, 0.4)
@@ -55,6 +73,48 @@ def _pair(errors: object, scores: object) -> tuple[np.ndarray, np.ndarray]:
     return e, s
 
 
+def _check_rate(rate: float) -> float:
+    if not 0.0 <= rate < 1.0:
+        raise ValueError(f"rejection rates must lie in [0, 1), got {rate}")
+    return float(rate)
+
+
+def _acceptance_sorted(s: np.ndarray, s_sorted: np.ndarray, rate: float) -> np.ndarray:
+    """:func:`acceptance` of ``s`` given ``np.sort(s)``."""
+    n = s.size
+    keep = max(1, n - int(round(_check_rate(rate) * n)))
+    threshold = s_sorted[keep - 1]
+    below = int(np.searchsorted(s_sorted, threshold, side="left"))
+    tied = int(np.searchsorted(s_sorted, threshold, side="right")) - below
+    weight = (s < threshold).astype(np.float64)
+    weight[s == threshold] = (keep - below) / tied
+    return weight
+
+
+def acceptance(scores: object, rate: float) -> np.ndarray:
+    """How much each query is accepted after rejecting the fraction ``rate`` of highest scores.
+
+    ``k = N - round(rate N)`` queries are kept (at least 1). Queries scoring below the ``k``-th
+    lowest score get weight 1, above it 0; the ``g`` queries tied *at* it share the remaining
+    ``k - below`` places: each gets ``(k - below) / g`` (fractional rejection of the tie group:
+    the expectation of rejecting that many of them uniformly at random).
+
+    Args:
+        scores: ``(N,)`` (any shape) uncertainty, higher is rejected first.
+        rate: rejection fraction in ``[0, 1)``.
+
+    Returns:
+        ``(N,)`` float64 weights in ``[0, 1]`` summing to ``k``; the same for any order of the
+        queries.
+    """
+    s = _flat(scores, "scores").astype(np.float64)
+    if s.size == 0:
+        raise ValueError("scores are empty: no queries to reject from")
+    if not np.isfinite(s).all():
+        raise ValueError("scores must be finite (NaN or inf found)")
+    return _acceptance_sorted(s, np.sort(s), rate)
+
+
 def error_at_rejection(
     errors: object, scores: object, rates: Sequence[float] = REJECTION_RATES
 ) -> dict[float, float]:
@@ -66,18 +126,52 @@ def error_at_rejection(
         rates: rejection fractions in ``[0, 1)``.
 
     Returns:
-        ``{rate: error}``: the mean error of the ``N - round(rate N)`` lowest-score queries.
+        ``{rate: error}``: the mean error of the ``N - round(rate N)`` lowest-score queries,
+        a tie group at the threshold counted fractionally (:func:`acceptance`).
     """
     e, s = _pair(errors, scores)
-    order = np.argsort(s, kind="stable")
-    cum = np.cumsum(e[order])
-    n = e.size
+    s_sorted = np.sort(s)
     out = {}
     for rate in rates:
-        if not 0.0 <= rate < 1.0:
-            raise ValueError(f"rejection rates must lie in [0, 1), got {rate}")
-        keep = max(1, n - int(round(rate * n)))
-        out[float(rate)] = float(cum[keep - 1] / keep)
+        w = _acceptance_sorted(s, s_sorted, rate)
+        out[float(rate)] = float(np.dot(w, e) / w.sum())
+    return out
+
+
+def joint_error_at_rejection(
+    errors: object,
+    scores_a: object,
+    scores_b: object,
+    rates_a: Sequence[float] = REJECTION_RATES,
+    rates_b: Sequence[float] = REJECTION_RATES,
+) -> dict[tuple[float, float], float]:
+    """Error after rejecting the fraction ``a`` with the highest ``scores_a`` *and* the fraction
+    ``b`` with the highest ``scores_b`` (the union of both; thesis table 3.2: conflict and
+    ignorance).
+
+    Each query is accepted with weight ``acceptance(scores_a, a) * acceptance(scores_b, b)``
+    (ties at either threshold fractionally, independently). With ``b = 0`` (or ``a = 0``) this
+    is exactly :func:`error_at_rejection` of the other score.
+
+    Args:
+        errors: ``(N,)`` 0/1, 1 where wrong.
+        scores_a, scores_b: ``(N,)`` two uncertainties.
+        rates_a, rates_b: rejection fractions in ``[0, 1)``.
+
+    Returns:
+        ``{(a, b): error}``; NaN where nothing is accepted.
+    """
+    e, sa = _pair(errors, scores_a)
+    _, sb = _pair(errors, scores_b)
+    sa_sorted, sb_sorted = np.sort(sa), np.sort(sb)
+    wa = {float(a): _acceptance_sorted(sa, sa_sorted, a) for a in rates_a}
+    wb = {float(b): _acceptance_sorted(sb, sb_sorted, b) for b in rates_b}
+    out = {}
+    for a, w_a in wa.items():
+        for b, w_b in wb.items():
+            w = w_a * w_b
+            total = w.sum()
+            out[(a, b)] = float(np.dot(w, e) / total) if total > 0 else float("nan")
     return out
 
 

@@ -164,6 +164,9 @@ def test_online_selects_and_reselects_every_fifth_frame(tiny, frames):
         model.predict(frame)
         errors_seen.append(dict(model.errors))
     assert model.selected in ("hs-FO", "rg-FO", "watershed")
+    # The selection is the candidate with the lowest two-fold validation error (eq. 2.4.1).
+    assert set(model.errors) == {"hs-FO", "rg-FO", "watershed"}
+    assert model.errors[model.selected] == min(model.errors.values())
     # Validation ran at frames 0 and 5 only: the error table is unchanged in between.
     assert all(e == errors_seen[0] for e in errors_seen[1:5])
     with pytest.raises(ValueError, match="unknown candidates"):
@@ -226,3 +229,17 @@ def test_reference_floor_band_lies_ahead_on_the_floor_and_joins_the_seeds(fitted
     fitted.predict(frames[0])
     seeds = ens._with_reference(ens.seeds)
     assert seeds.floor[band].all() and not seeds.obstacle[band].any()
+
+
+def test_report_joint_table_margins_are_the_scorer_rejection_curves(fitted, tiny_labelled_dataset):
+    from omnideep.baselines.freespace.report import score_ensemble
+
+    few = LabelledDataset(tiny_labelled_dataset, "groundtruth", max_frames=3)
+    entry = score_ensemble(fitted.ensemble, few, "tiny", samples_per_frame=500)
+    assert entry["frames"] == 3 and set(entry["joint"]) == {"pixel-wise", "region-wise"}
+    for table, variant in (("pixel-wise", "pixel"), ("region-wise", "C_ws")):
+        joint, curves = entry["joint"][table], entry["fuzzy"][variant]["rejection"]
+        for rate in ("0", "0.1", "0.2"):  # same samples, same tie rule: equal, not close
+            assert joint[f"conflict {rate}"]["ignorance 0"] == pytest.approx(curves["conflict"][f"error_at_{rate}"], abs=1e-12)
+            assert joint["conflict 0"][f"ignorance {rate}"] == pytest.approx(curves["ignorance"][f"error_at_{rate}"], abs=1e-12)
+        assert 0 < entry["ties"][table]["conflict"] <= 1
