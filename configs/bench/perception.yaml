@@ -8,8 +8,8 @@ splits:                       # evaluation: unseen buildings (test) and held-out
 train:
   train: data/train           # omnideep generate --config configs/data/train.yaml --out data/train
 zind: ../shared/realdata/zind-sample-tour   # real panoramas (evaluation only)
-per_sequence: 16              # frames scored from the start of every sequence: 16 buildings x 16 frames
-mc_samples: 8
+per_sequence: 8               # frames scored from the start of every sequence: 16 buildings x 8 frames
+mc_samples: 4
 
 learned:                      # the label-source study: same network, three label sources
   - name: cnn-omnidepth
