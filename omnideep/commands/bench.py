@@ -1,4 +1,6 @@
-"""``omnideep bench sim|onnx``: simulator throughput on one core; exported-model latency.
+"""``omnideep bench sim|onnx|run|perception|report``: simulator throughput on one core;
+exported-model latency; the main job over many buildings; learned vs engineered perception
+(:mod:`omnideep.commands.bench_perception`) and its report.
 
 ``onnx MODEL [--threads N ...] [--json OUT]`` times an exported perception model with
 onnxruntime (median ms per frame at 1 and 2 threads by default, :func:`bench_onnx`).
@@ -82,7 +84,7 @@ def bench_sim(*, frames: int = 20, repeats: int = 5, seed: int = 0) -> dict[str,
     Returns:
         JSON-ready result: ``frames_per_s`` (median, wall clock), ``frames_per_s_repeats``,
         ``frames_per_cpu_s`` (median, process CPU time), ``frames_per_cpu_s_repeats``,
-        ``ms_per_frame`` and ``cpu_ms_per_frame`` (medians), ``stages_ms`` (median wall ms
+        ``ms_per_frame`` and ``cpu_ms_per_frame`` (medians), ``stages_ms`` (median CPU ms
         per stage), ``load_average_1min`` (before the run; ``None`` where unknown), ``cpu``,
         ``threads``, ``repeats``, ``frames``, image and range camera sizes, triangles.
     """
@@ -241,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
         return _run_onnx(args)
     if args.benchmark == "run":
         return _run_runs(args)
-    if args.benchmark != "sim":  # argparse only offers "sim", "onnx" and "run"
+    if args.benchmark != "sim":  # argparse only offers "sim", "onnx", "run", "perception" and "report"
         print(f"bench: unknown benchmark {args.benchmark!r}", file=sys.stderr)
         return 2
     try:
@@ -252,7 +254,9 @@ def run(args: argparse.Namespace) -> int:
     stages = ", ".join(f"{k} {v:.1f}" for k, v in result["stages_ms"].items())
     print(
         f"sim: {result['frames_per_s']:.1f} frames/s on one core ({result['ms_per_frame']:.1f} ms/frame, median of "
-        f"{result['repeats']} x {result['frames']} frames) on {result['cpu']}\n  stages (ms/frame): {stages}"
+        f"{result['repeats']} x {result['frames']} frames) on {result['cpu']}; "
+        f"{result['frames_per_cpu_s']:.1f} frames per CPU second ({result['cpu_ms_per_frame']:.1f} CPU ms/frame)\n"
+        f"  stages (CPU ms/frame): {stages}"
     )
     if args.json is not None:
         from omnideep.io import atomic_write_text

@@ -842,6 +842,7 @@ class _ShadingCache:
 
     table: _MaterialArrays
     lights: np.ndarray  # (L, 4) float32 rows: position (metres) and intensity
+    lights_planar: np.ndarray  # (4, L) float32: the same, planar (contiguous per-hit gathers)
     # (cells,) :data:`_CELL` records: the two nearest lights, the cell's row in the volume
     # (-1: not baked, so a hit there casts a shadow ray), its ambient and the share of the
     # lights' fall-off the floor bounces back (0 if unlit); one gather per hit reads them all
@@ -1025,6 +1026,7 @@ def _shading_cache(building: Building) -> _ShadingCache:
     cache = _ShadingCache(
         table=_MaterialArrays.of(building.materials),
         lights=np.ascontiguousarray(lights, np.float32),
+        lights_planar=np.ascontiguousarray(lights.T, np.float32),
         cells=cells,
         wall=wall,
         visibility=_pack_visibility(
@@ -1045,10 +1047,9 @@ def _light(c: _ShadingCache, k: np.ndarray, p: np.ndarray, n: np.ndarray):
     """Unshadowed irradiance of light ``k`` per hit (``p``, ``n``: (3, m) component rows):
     (contribution (m,), offset to the light (3, m) and its inverse length (m,), fall-off
     alone (m,))."""
-    light = np.take(c.lights, k, axis=0)  # (m, 4)
-    d = np.empty_like(p)
-    for axis in range(3):
-        np.subtract(light[:, axis], p[axis], out=d[axis])
+    light = np.take(c.lights_planar, k, axis=1)  # (4, m) rows: position and intensity
+    d = light[:3]
+    d -= p
     dist2 = d[0] * d[0]
     dist2 += d[1] * d[1]
     dist2 += d[2] * d[2]
@@ -1066,7 +1067,7 @@ def _light(c: _ShadingCache, k: np.ndarray, p: np.ndarray, n: np.ndarray):
     lobe += np.float32(0.25)
     dist2 *= np.float32(1.0 / _FALLOFF**2)
     dist2 += np.float32(1.0)
-    fall = np.divide(light[:, 3], dist2, out=dist2)
+    fall = np.divide(light[3], dist2, out=dist2)
     ndl *= fall
     ndl *= lobe
     return ndl, d, inv, fall

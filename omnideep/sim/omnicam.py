@@ -524,7 +524,7 @@ class OmniRender:
 
 
 def _tick(timings: dict[str, float] | None, key: str, t0: float) -> float:
-    t1 = time.perf_counter()
+    t1 = time.process_time()
     if timings is not None:
         timings[key] = timings.get(key, 0.0) + (t1 - t0) * 1e3
     return t1
@@ -549,15 +549,15 @@ def render_omni(
         geometry: the camera's cached geometry (:func:`omni_geometry`).
         effects: image-formation effects.
         rng: random generator; the shader and the effects draw from two streams spawned from it.
-        timings: if given, milliseconds per stage are added to it (``omni_cast``,
-            ``omni_ground_truth``, ``omni_shade``, ``omni_effects``).
+        timings: if given, the CPU milliseconds (``time.process_time``) of each stage are
+            added to it (``omni_cast``, ``omni_ground_truth``, ``omni_shade``, ``omni_effects``).
 
     Returns:
         :class:`OmniRender`.
     """
     pose = _pose(pose)
     shade_rng, effects_rng = rng.spawn(2)
-    t = time.perf_counter()
+    t = time.process_time()
     hits, origins, directions = cast_omni(scene, pose, geometry)
     t = _tick(timings, "omni_cast", t)
     gt = omni_ground_truth(hits, float(pose[2]), geometry, scene=scene)

@@ -5,7 +5,8 @@ A pinhole depth camera with known extrinsics on the robot (docs/CONVENTIONS.md: 
 
 1. **rays** (cached per config): one unit ray per pixel centre through the pinhole, rotated
    by the mount's downward tilt into the robot frame;
-2. **cast** from the optical centre into the world;
+2. **cast** from the optical centre into the world (rays that a :class:`omnideep.sim.scene.FloorFan`
+   finds clear to the floor take the floor's analytic hit without a cast: the same depths);
 3. **depth**: the ``z`` depth along the optical axis, ``t * ray_z``;
 4. **noise**: Gaussian (:func:`standard_normal_table`) with a std growing with depth,
    ``sigma(z) = noise_a + noise_b z + noise_c z^2``;
@@ -32,7 +33,7 @@ from scipy import special
 
 from omnideep.config import check_fields, config_from_dict
 from omnideep.sim.omnicam import random_bytes, tile_order, world_rays
-from omnideep.sim.scene import Hits, Scene
+from omnideep.sim.scene import FloorFan, Hits, Scene
 
 __all__ = [
     "RangeCameraConfig",
@@ -258,6 +259,16 @@ def range_camera_geometry(config: RangeCameraConfig) -> RangeCameraGeometry:
     )
 
 
+@functools.lru_cache(maxsize=8)
+def _floor_fan(config: RangeCameraConfig) -> FloorFan | None:
+    """The clear-to-the-floor test of the camera's rays (``None`` for a camera at or below
+    the floor)."""
+    if config.position[2] <= 0:
+        return None
+    geometry = range_camera_geometry(config)
+    return FloorFan(geometry.rays_robot, config.position[2])
+
+
 def render_range_camera(
     scene: Scene,
     pose: np.ndarray,
@@ -282,7 +293,9 @@ def render_range_camera(
     geometry = range_camera_geometry(config)
     # Step 1-2: rays into the world and cast (t and the hit triangle: the camera reads no more).
     rays = world_rays(pose, geometry.rays_robot, geometry.origin_robot)
-    t, triangle = scene.intersect(rays)
+    fan = _floor_fan(config) if scene.floor_shortcut else None
+    clear = None if fan is None else fan.clear(scene, rays[0, :2], float(pose[2]))
+    t, triangle = scene.intersect(rays, clear=clear)
     hit = triangle < scene.num_triangles
     # Step 3: z depth along the optical axis (inf for a miss).
     depth = t * geometry.ray_z

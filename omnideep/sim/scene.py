@@ -19,24 +19,43 @@ the full hierarchy. The triangles are those of the full cast and the distances e
 float32 rounding (~1e-6 m): what depth sensors need. :meth:`Scene.cast_rays` (the shaded omni
 camera) always casts the full hierarchy, so that hit points stay the ray caster's to the bit.
 
+**Clear rays** (``Scene.intersect(rays, clear=...)``, exact): a ray that is known to meet no
+triangle but the floor's before it reaches ``z = 0`` (and 1 mm beyond) skips the ray caster
+altogether where the floor raster is sure of its floor triangle: its answer is the one the
+floor shortcut would give. :class:`FloorFan` finds such rays among downward rays that share
+one origin (the range camera's) with a conservative test: the horizontal distance to the
+floor point against the free run, along the ray's azimuth, of a raster of the footprints of
+every other triangle below the origin (:class:`FootprintRaster`).
+
 World frame: metres, ``z`` up, the floor at ``z = 0`` (docs/CONVENTIONS.md).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import open3d as o3d
 
-__all__ = ["MeshPart", "Hits", "Scene", "FloorRaster", "box_part", "ray_buffer"]
+__all__ = [
+    "MeshPart",
+    "Hits",
+    "Scene",
+    "FloorRaster",
+    "FootprintRaster",
+    "FloorFan",
+    "box_part",
+    "ray_buffer",
+]
 
 _MISS = np.uint32(o3d.t.geometry.RaycastingScene.INVALID_ID)
 
 _FLOOR_CELL = 0.02  # metres per cell of the floor raster
 _FLOOR_MARGIN = 1e-3  # metres: a floor point this close to a triangle edge is cast in full
 _TIE_MARGIN = 1e-3  # metres along the ray: a floor and another hit this close are cast in full
+_FOOTPRINT_CELL = 0.02  # metres per cell of the footprint raster of clear-ray tests
 
 
 @dataclass
@@ -253,6 +272,149 @@ class FloorRaster:
         return owner.reshape(-1)[:n].astype(np.int64)
 
 
+class FootprintRaster:
+    """Where on the floor plan triangles lie: cells covered by any triangle's ``(x, y)``
+    bounding box grown by ``grow`` (conservative: a cell that no box reaches holds none of
+    the triangles' points).
+
+    Args:
+        vertices: ``(T, 3, 2)`` float64 ``(x, y)`` of the triangles' corners, metres.
+        cell: cell size, metres.
+        grow: metres added around each bounding box.
+    """
+
+    def __init__(self, vertices: np.ndarray, *, cell: float, grow: float) -> None:
+        v = np.asarray(vertices, np.float64)
+        if v.ndim != 3 or v.shape[1:] != (3, 2):
+            raise ValueError(f"FootprintRaster needs (T, 3, 2) corners, got {v.shape}")
+        if cell <= 0 or grow < 0:
+            raise ValueError(f"FootprintRaster needs cell > 0 and grow >= 0 metres, got {cell}, {grow}")
+        self.cell = float(cell)
+        lo, hi = v.min(axis=1) - grow, v.max(axis=1) + grow  # (T, 2) grown boxes
+        corners = v.reshape(-1, 2) if len(v) else np.zeros((1, 2))
+        self.origin = corners.min(axis=0) - grow - self.cell
+        top = corners.max(axis=0) + grow + self.cell
+        nx, ny = (int(k) for k in np.ceil((top - self.origin) / self.cell))
+        if max(nx, ny) >= 32767:
+            raise ValueError(f"FootprintRaster: a plan of {(nx, ny)} cells is too large for cv2.remap")
+        # rows: y, columns: x. Each box counts once in every cell it overlaps: +1/-1 at its
+        # corners of a difference table, summed up along both axes.
+        i0 = np.floor((lo - self.origin) / self.cell).astype(np.int64)  # first cell (x, y)
+        i1 = np.floor((hi - self.origin) / self.cell).astype(np.int64) + 1  # one past the last
+        diff = np.zeros((ny + 1, nx + 1), np.int32)
+        for cx, cy, sign in ((i0, i0, 1), (i1, i0, -1), (i0, i1, -1), (i1, i1, 1)):
+            np.add.at(diff, (cy[:, 1], cx[:, 0]), sign)
+        count = np.cumsum(np.cumsum(diff, axis=0), axis=1)[:ny, :nx]
+        self.occupied = (count > 0).astype(np.uint8)
+
+    def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """``(R, C)`` uint8 occupancy (1: some box reaches the cell; off the raster, ``inf``
+        and ``nan`` included: 1) at float32 points ``(R, C)``, ``R, C < 32767``."""
+        if np.shape(x) != np.shape(y) or np.ndim(x) != 2 or max(np.shape(x)) >= 32767:
+            raise ValueError(
+                f"FootprintRaster.lookup needs x and y of one 2D shape under 32767, got "
+                f"{np.shape(x)} and {np.shape(y)}"
+            )
+        # cv2.remap rounds to the nearest cell centre: (x - origin) / cell - 1/2 picks the cell
+        # a point lies in, or a neighbour at a cell's edge (FootprintRaster users grow by a cell)
+        u = np.subtract(x, np.float32(self.origin[0] + self.cell / 2), dtype=np.float32)
+        u *= np.float32(1.0 / self.cell)
+        v = np.subtract(y, np.float32(self.origin[1] + self.cell / 2), dtype=np.float32)
+        v *= np.float32(1.0 / self.cell)
+        return cv2.remap(
+            self.occupied, u, v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=1
+        )
+
+
+class FloorFan:
+    """Which of a sensor's downward rays reach the floor clear of every other triangle.
+
+    The rays share one origin, ``height`` above the floor, and are fixed in the body frame
+    (e.g. the range camera's on the robot); the floor point of ray ``i`` lies ``r_i`` metres
+    from the origin's foot along the ray's body azimuth. Per pose:
+
+    1. **fan**: the azimuths of the rays are split into ``bins`` equal bins, and the floor plan
+       is sampled every ``step`` metres along each bin's centre line from the origin's foot,
+       on the :class:`FootprintRaster` of every triangle of the scene but the floor's that
+       reaches into the band from 1 mm below the floor up to ``height``;
+    2. **free run**: ``D_b``, the distance of bin ``b``'s first occupied sample;
+    3. **clear**: ray ``i`` of bin ``b`` is clear where ``r_i + 1 mm + step < D_b``.
+
+    Why this is exact: a point of another triangle on ray ``i`` before ``z = -1 mm`` lies
+    within ``r_i + 1 mm`` horizontally and within ``r sin(dθ / 2)`` of the bin's centre line
+    (``dθ`` the bin width), so a sample of that line lies within
+    ``sqrt((step / 2)^2 + (r sin(dθ / 2))^2)`` of it, at most ``step / 2`` farther out; the
+    raster grows each footprint by that reach plus a cell (the sampling's rounding) and so
+    marks that sample, and ``D_b <= r_i + 1 mm + step / 2``.
+
+    Args:
+        rays_body: ``(N, 3)`` unit ray directions in the body frame (``z`` up).
+        height: the origin's height above the floor, metres (> 0).
+        bins: azimuth bins of the fan.
+        step: metres between samples along a bin.
+        max_range: floor points farther than this (metres) are never clear.
+    """
+
+    def __init__(
+        self,
+        rays_body: np.ndarray,
+        height: float,
+        *,
+        bins: int = 256,
+        step: float = 0.02,
+        max_range: float = 8.0,
+    ) -> None:
+        d = np.asarray(rays_body, np.float64)
+        if d.ndim != 2 or d.shape[1] != 3:
+            raise ValueError(f"FloorFan needs rays_body of shape (N, 3), got {d.shape}")
+        if height <= 0 or bins < 1 or step <= 0 or max_range <= 0:
+            raise ValueError(
+                f"FloorFan needs height > 0, bins >= 1, step > 0 and max_range > 0, got "
+                f"{height}, {bins}, {step}, {max_range}"
+            )
+        self.height, self.step = float(height), float(step)
+        # Horizontal distance from the origin's foot to each ray's floor point (inf: none).
+        horizontal = np.hypot(d[:, 0], d[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            reach = np.where(d[:, 2] < 0, height * horizontal / -d[:, 2], np.inf)
+        reach[~(reach <= max_range)] = np.inf
+        azimuth = np.arctan2(d[:, 1], d[:, 0])
+        down = np.isfinite(reach)
+        lo, hi = (azimuth[down].min(), azimuth[down].max()) if down.any() else (0.0, 0.0)
+        if hi - lo > np.pi:  # a fan that may wrap around the back: bin the whole circle
+            lo, hi = -np.pi, np.pi
+        width = max(hi - lo, 1e-9) / bins
+        self.bin = np.clip(np.floor((azimuth - lo) / width), 0, bins - 1).astype(np.intp)
+        # the rays' test distance, r + 1 mm (the tie margin past the floor) + step
+        self.reach = (reach + _TIE_MARGIN + step).astype(np.float32)
+        far = float(reach[down].max()) if down.any() else 0.0
+        samples = int(np.ceil((far + _TIE_MARGIN + 2 * step) / step)) + 1
+        self.radii = (np.arange(samples) * step).astype(np.float32)
+        self.bin_azimuth = lo + (np.arange(bins) + 0.5) * width
+        lateral = far * math.sin(width / 2) if down.any() else 0.0
+        self.grow = math.hypot(step / 2, lateral) + _FOOTPRINT_CELL + _TIE_MARGIN
+
+    def clear(self, scene: Scene, origin_xy: np.ndarray, yaw: float) -> np.ndarray:
+        """``(N,)`` bool: rays certain to meet nothing but the floor before ``z = 0`` (1 mm
+        beyond included), for the body at world heading ``yaw`` (radians) with the rays'
+        origin at ``origin_xy`` ``(2,)`` (metres, world)."""
+        raster = scene.footprints(self.height, self.grow)
+        # Step 1: the fan's samples in the world, bins x samples (a sentinel column off the map).
+        az = self.bin_azimuth + yaw
+        x = np.empty((len(az), len(self.radii) + 1), np.float32)
+        y = np.empty_like(x)
+        np.multiply.outer(np.cos(az).astype(np.float32), self.radii, out=x[:, :-1])
+        x[:, :-1] += np.float32(origin_xy[0])
+        np.multiply.outer(np.sin(az).astype(np.float32), self.radii, out=y[:, :-1])
+        y[:, :-1] += np.float32(origin_xy[1])
+        x[:, -1] = y[:, -1] = np.inf
+        # Step 2: each bin's free run (the sentinel is always occupied).
+        first = np.argmax(raster.lookup(x, y), axis=1)
+        free = np.take(np.append(self.radii, np.float32(np.inf)), first)
+        # Step 3: the rays whose floor point lies well within their bin's free run.
+        return self.reach < np.take(free, self.bin)
+
+
 class Scene:
     """A static world of triangles with per-triangle attributes, ready for ray casting.
 
@@ -292,11 +454,13 @@ class Scene:
         )  # (3, T + 1) planar
         self.nthreads = nthreads
         self._scene = _open3d_scene(self.vertices, self.triangles)
+        self._footprints: dict[tuple[float, float], FootprintRaster] = {}
         # The floor shortcut: a hierarchy without the floor triangles (z = 0, facing up)
         # and the floor raster.
         self._floor: FloorRaster | None = None
         corners = self.vertices[self.triangles]
         floor = (corners[:, :, 2] == 0).all(axis=1) & (self.tri_normal[:, 2] > 0.5)
+        self._floor_mask = floor
         self.floor_shortcut = bool(floor_shortcut and floor.any() and (~floor).any())
         if self.floor_shortcut:
             floor_ids = np.flatnonzero(floor)
@@ -315,6 +479,21 @@ class Scene:
     @property
     def num_triangles(self) -> int:
         return len(self.triangles)
+
+    def footprints(self, height: float, grow: float) -> FootprintRaster:
+        """The :class:`FootprintRaster` of every triangle but the floor's that reaches into
+        the band from 1 mm below the floor to ``height`` metres, each grown by ``grow``
+        metres (built once per pair, cached)."""
+        key = (float(height), float(grow))
+        cache = self._footprints
+        if key not in cache:
+            corners = self.vertices[self.triangles].astype(np.float64)  # (T, 3, 3)
+            z = corners[:, :, 2]
+            band = (z.min(axis=1) <= height + _TIE_MARGIN) & (z.max(axis=1) >= -_TIE_MARGIN)
+            cache[key] = FootprintRaster(
+                corners[band & ~self._floor_mask, :, :2], cell=_FOOTPRINT_CELL, grow=grow
+            )
+        return cache[key]
 
     @staticmethod
     def _check_rays(rays: np.ndarray) -> np.ndarray:
@@ -335,12 +514,18 @@ class Scene:
         """Cast rays ``(N, 3)`` from ``origins`` along unit ``directions``; returns :class:`Hits`."""
         return self.cast_rays(ray_buffer(origins, directions))
 
-    def intersect(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def intersect(
+        self, rays: np.ndarray, *, clear: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The nearest hit of each ray, and nothing else (the lean path of :meth:`cast_rays`).
 
         Args:
             rays: ``(N, 6)`` float32 C-contiguous ``(origin, unit direction)`` rows
                 (:func:`ray_buffer`); read in place.
+            clear: optional ``(N,)`` bool, rays known to meet no triangle but the floor's
+                before they reach ``z = 0`` and 1 mm beyond (:meth:`FloorFan.clear`); where
+                the floor raster is sure of the floor triangle they are not cast (the same
+                result). Ignored without the floor shortcut.
 
         Returns:
             ``t (N,)`` float32 metres (``inf`` for a miss) and ``triangle (N,)`` int64 (the
@@ -349,7 +534,11 @@ class Scene:
         rays = self._check_rays(rays)
         if self._floor is None:
             return self._cast(self._scene, rays)
-        return self._intersect_floor_shortcut(rays, self._floor)
+        if clear is not None:
+            clear = np.asarray(clear, bool)
+            if clear.shape != (len(rays),):
+                raise ValueError(f"clear must have shape ({len(rays)},) like the rays, got {clear.shape}")
+        return self._intersect_floor_shortcut(rays, self._floor, clear)
 
     def _cast(
         self, scene: o3d.t.geometry.RaycastingScene, rays: np.ndarray
@@ -361,12 +550,10 @@ class Scene:
         return res["t_hit"].numpy(), triangle
 
     def _intersect_floor_shortcut(
-        self, rays: np.ndarray, floor: FloorRaster
+        self, rays: np.ndarray, floor: FloorRaster, clear: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`intersect` through the hierarchy without the floor plus the analytic floor."""
-        # Step 1: the nearest hit that is not the floor.
-        t, triangle = self._cast(self._rest, rays)
-        # Step 2: where each ray meets z = 0 (t_floor > 0: downward from above, or upward
+        # Step 1: where each ray meets z = 0 (t_floor > 0: downward from above, or upward
         # from below; the floor is hit from either side), and the floor triangle there.
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             t_floor = np.divide(rays[:, 2], rays[:, 5])
@@ -376,6 +563,20 @@ class Scene:
             fy = rays[:, 4] * t_floor
             fy += rays[:, 1]
         owner = floor.lookup(fx, fy)
+        # Step 2: the nearest hit that is not the floor. A clear ray on a sure floor triangle
+        # has none before the floor (and 1 mm beyond): it reads as a miss, which step 3 turns
+        # into the floor hit that the cast would have given.
+        if clear is None:
+            t, triangle = self._cast(self._rest, rays)
+        else:
+            skip = owner >= 0
+            skip &= t_floor > 0
+            skip &= clear
+            cast = np.flatnonzero(~skip)
+            t = np.full(len(rays), np.inf, np.float32)
+            triangle = np.full(len(rays), self.num_triangles, np.int64)
+            if len(cast):
+                t[cast], triangle[cast] = self._cast(self._rest, np.take(rays, cast, axis=0))
         # Step 3: the floor wins where it is clearly nearer than the other hit and lies
         # inside one floor triangle; where the floor is unsure, the two are near a tie or the
         # ray starts on the floor, the ray is cast through the full hierarchy.
@@ -427,7 +628,7 @@ class Scene:
         dot = normal[0] * rays[:, 3]
         dot += normal[1] * rays[:, 4]
         dot += normal[2] * rays[:, 5]
-        normal *= np.where(dot > 0, np.float32(-1.0), np.float32(1.0))
+        np.negative(normal, out=normal, where=dot > 0)
         return Hits(
             t=t,
             point=point.T,

@@ -178,7 +178,8 @@ class Simulator:
             time: time stamp, seconds.
             index, sequence: the frame's position, stored in the frame.
             rng: the frame's generator (each sensor draws from its own spawned stream).
-            timings: if given, milliseconds per stage are added to it.
+            timings: if given, the CPU milliseconds (``time.process_time``: waiting for a
+                busy core does not count) of each stage are added to it.
         """
         pose = np.asarray(pose, np.float64)
         if pose.shape != (3,):
@@ -225,11 +226,11 @@ class Simulator:
 
 
 def _clock() -> float:
-    return time.perf_counter()
+    return time.process_time()
 
 
 def _tick(timings: dict[str, float] | None, key: str, t0: float) -> float:
-    t1 = time.perf_counter()
+    t1 = time.process_time()
     if timings is not None:
         timings[key] = timings.get(key, 0.0) + (t1 - t0) * 1e3
     return t1

@@ -88,5 +88,6 @@ def test_bench_sim_writes_frames_per_second(tmp_path, capsys):
     assert main(["bench", "sim", "--frames", "2", "--repeats", "2", "--json", str(out)]) == 0
     result = json.loads(out.read_text())
     assert result["frames_per_s"] > 0 and result["repeats"] == 2 and result["frames"] == 2
+    assert result["frames_per_cpu_s"] > 0 and result["cpu_ms_per_frame"] > 0
     assert result["omni_image"] == [256, 256] and result["threads"] == 1 and result["cpu"]
     assert "frames/s" in capsys.readouterr().out
