@@ -16,7 +16,7 @@ of orientation features:
 
 Stage 2 trains on stage 1's out-of-bag ``P(plane-z)`` so the cascade sees at training the
 kind of errors it makes at test time. Removing groups (``groups``) gives the ablation of
-table 5.2.
+table 5.2 (:mod:`omnideep.baselines.layout.ablation` refits stage 2 on the columns left).
 """
 
 from __future__ import annotations
@@ -192,8 +192,10 @@ class LayoutForest(SuperpixelForest):
     def frame_target(self, frame: Frame, targets: Any) -> np.ndarray:
         return targets.layout
 
-    def fit(self, data: Any) -> None:
-        from omnideep.baselines.semantic.importance import oob_group_importance
+    def stage2_training_set(self, data: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Set the geometry from ``data``'s manifest, fit stage 1 and return stage 2's training
+        features ``(N, F)`` (columns :meth:`column_groups`) and targets ``(N,)``: the labelled
+        superpixels, with stage 1's out-of-bag ``P(plane-z)``."""
         from rich.progress import track
         from sklearn.ensemble import RandomForestClassifier
 
@@ -213,10 +215,8 @@ class LayoutForest(SuperpixelForest):
         if not keep.any():
             raise ValueError(f"no labelled superpixels in {getattr(data, 'root', 'the data')}")
         base = np.concatenate([it["base"] for it in items])
-        forest_args = dict(n_estimators=self.n_estimators, min_samples_leaf=self.min_samples_leaf,
-                           bootstrap=True, oob_score=True, n_jobs=self.n_jobs, random_state=self.seed)
         is_z = (y_all[keep] == _PLANE_Z).astype(np.int64)
-        self.stage1 = RandomForestClassifier(max_features=min(self.max_features, base.shape[1]), **forest_args).fit(base[keep], is_z)
+        self.stage1 = RandomForestClassifier(max_features=min(self.max_features, base.shape[1]), **self._forest_args()).fit(base[keep], is_z)
         p_z = self._p_z(base)
         oob = self.stage1.oob_decision_function_[:, list(self.stage1.classes_).index(1)] if 1 in self.stage1.classes_ else np.zeros(keep.sum())
         p_z[keep] = np.where(np.isfinite(oob), oob, p_z[keep])
@@ -225,11 +225,27 @@ class LayoutForest(SuperpixelForest):
             n = it["num"]
             xs.append(self._stage2(it, p_z[start : start + n]))
             start += n
-        x = np.concatenate(xs)[keep]
-        self.forest = RandomForestClassifier(max_features=min(self.max_features, x.shape[1]), **forest_args).fit(x, y_all[keep])
+        return np.concatenate(xs)[keep], y_all[keep]
+
+    def _forest_args(self) -> dict[str, Any]:
+        return dict(n_estimators=self.n_estimators, min_samples_leaf=self.min_samples_leaf,
+                    bootstrap=True, oob_score=True, n_jobs=self.n_jobs, random_state=self.seed)
+
+    def stage2_features(self, frame: Frame) -> tuple[np.ndarray, int, np.ndarray]:
+        """Superpixels ``(H, W)``, their number and stage 2's features ``(N, F)`` of one frame
+        (after :meth:`fit` or :meth:`stage2_training_set`)."""
+        item = self._frame_stage1(frame)
+        return item["labels"], item["num"], self._stage2(item, self._p_z(item["base"]))
+
+    def fit(self, data: Any) -> None:
+        from omnideep.baselines.semantic.importance import oob_group_importance
+        from sklearn.ensemble import RandomForestClassifier
+
+        x, y = self.stage2_training_set(data)
+        self.forest = RandomForestClassifier(max_features=min(self.max_features, x.shape[1]), **self._forest_args()).fit(x, y)
         self.oob_accuracy = float(self.forest.oob_score_)
         if self.importance:
-            self.group_importance = oob_group_importance(self.forest, x, y_all[keep], self.column_groups(), seed=self.seed)
+            self.group_importance = oob_group_importance(self.forest, x, y, self.column_groups(), seed=self.seed)
 
     def _p_z(self, base: np.ndarray) -> np.ndarray:
         if len(base) == 0:
@@ -240,10 +256,8 @@ class LayoutForest(SuperpixelForest):
     def predict(self, frame: Frame) -> dict[str, np.ndarray]:
         if self.forest is None or self.stage1 is None:
             raise RuntimeError("LayoutForest: predict before fit")
-        item = self._frame_stage1(frame)
-        x = self._stage2(item, self._p_z(item["base"]))
+        labels, _, x = self.stage2_features(frame)
         proba = self.superpixel_posterior(x)
-        labels = item["labels"]
         prob = np.moveaxis(broadcast_regions(proba, labels, 0.0), -1, 0)
         ids = broadcast_regions(proba.argmax(axis=1).astype(np.uint8), labels, IGNORE)
         return {"layout": ids, "layout_prob": prob.astype(np.float32)}

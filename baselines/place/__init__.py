@@ -7,10 +7,11 @@ SVMs one-vs-all, their votes and kernel combinations, and the protocol of 6.7.
 
 from __future__ import annotations
 
+from omnideep.baselines.place.cnn_features import PlaceCnnFeatures
 from omnideep.baselines.place.ensemble import PlaceEnsemble
 from omnideep.baselines.place.svm import PlaceSVM
 
-__all__ = ["METHODS", "DEFAULT_METHOD", "PlaceSVM", "PlaceEnsemble", "SVM_METHODS", "ENSEMBLE_METHODS"]
+__all__ = ["METHODS", "DEFAULT_METHOD", "PlaceSVM", "PlaceEnsemble", "PlaceCnnFeatures", "SVM_METHODS", "ENSEMBLE_METHODS"]
 
 #: ``--method`` name -> (feature, kernel) of a single-feature SVM (table 6.1's best kernels).
 SVM_METHODS: dict[str, tuple[str, str]] = {
@@ -23,6 +24,7 @@ SVM_METHODS: dict[str, tuple[str, str]] = {
     "hog2x2_echi2": ("hog2x2_bow", "exp_chi2"),
     "lbp_rbf": ("lbp_riu", "rbf"),
     "lbp_hf_rbf": ("lbp_hf", "rbf"),
+    "ssim_rbf": ("ssim_bow", "rbf"),
     "colour_rgb_echi2": ("colour_rgb", "exp_chi2"),
     "colour_hsv_echi2": ("colour_hsv", "exp_chi2"),
     "colour_lab_echi2": ("colour_lab", "exp_chi2"),
@@ -53,5 +55,7 @@ def _ensemble_variant(name: str, members: tuple[str, ...], combination: str) -> 
 #: ``--method`` name -> baseline class.
 METHODS: dict[str, type] = {name: _svm_variant(name, f, k) for name, (f, k) in SVM_METHODS.items()}
 METHODS.update({name: _ensemble_variant(name, m, c) for name, (m, c) in ENSEMBLE_METHODS.items()})
+#: Table 6.5: learned CNN features (``--set checkpoint=PATH``, ``classifier=linear|rbf|random_forest``).
+METHODS[PlaceCnnFeatures.method] = PlaceCnnFeatures
 #: The thesis's best system (KC3, 90.8 %): PHOW + dense SIFT + HOG + GIST kernels weighted by eq. 6.6.15.
 DEFAULT_METHOD = "kernel_combination"

@@ -2,7 +2,7 @@
 
 :class:`PlaceFeature` turns an omni image and its annulus mask into one vector. Global
 descriptors (GIST, LBP-riu, LBP-HF, colour histograms) need no fitting; bag-of-words features
-(HOG 2x2 / 3x3 blocks, dense SIFT, PHOW in grey, RGB or HSV) learn a k-means vocabulary on the
+(HOG 2x2 / 3x3 blocks, dense SIFT, PHOW in grey, RGB or HSV, self-similarity) learn a k-means vocabulary on the
 training images first.
 """
 
@@ -15,12 +15,13 @@ from omnideep.baselines.features.bow import BagOfWords
 from omnideep.baselines.features.colour import colour_histogram
 from omnideep.baselines.features.gist import gabor_bank, gist
 from omnideep.baselines.features.gradient import dense_sift, hog_blocks, hog_cells, phow
+from omnideep.baselines.features.ssim import self_similarity
 from omnideep.baselines.features.texture import lbp_hf_histogram, lbp_riu_histogram
 
 __all__ = ["PLACE_FEATURES", "PlaceFeature", "to_gray"]
 
 _GLOBAL = ("gist", "lbp_riu", "lbp_hf", "colour_rgb", "colour_hsv", "colour_lab")
-_BOW = ("hog2x2_bow", "hog3x3_bow", "dsift_bow", "phow_gray_bow", "phow_rgb_bow", "phow_hsv_bow")
+_BOW = ("hog2x2_bow", "hog3x3_bow", "dsift_bow", "phow_gray_bow", "phow_rgb_bow", "phow_hsv_bow", "ssim_bow")
 #: The feature names accepted by :class:`PlaceFeature`.
 PLACE_FEATURES = _GLOBAL + _BOW
 _HOG_CELL = 8  # pixels per HOG cell
@@ -69,6 +70,8 @@ class PlaceFeature:
             return blocks[inside].astype(np.float32), pos
         if self.name == "dsift_bow":
             return dense_sift(to_gray(rgb), valid, step=8, size=16.0)
+        if self.name == "ssim_bow":
+            return self_similarity(rgb, valid, step=8)
         colour = self.name.split("_")[1]
         return phow(rgb, valid, colour=colour, sizes=(8.0, 16.0), step=8)
 

@@ -99,3 +99,30 @@ def test_protocol_tables_score_every_configuration():
     res = out["results"]
     assert set(res) == {"lbp_riu:rbf", "lbp_riu:linear", "colour_rgb:exp_chi2", "colour_rgb:linear"}
     assert res["colour_rgb:exp_chi2"]["overall"] == 1.0
+
+
+def _layout_images(n_per_class: int = 6, size: int = 77, seed: int = 0):
+    """Class 1 (corridor): stripes; class 3 (open space): scattered discs; random colours in both."""
+    rng = np.random.default_rng(seed)
+    vv, uu = np.mgrid[:size, :size]
+    images, labels = [], []
+    for k in range(2 * n_per_class):
+        c0, c1 = rng.integers(0, 255, (2, 3))
+        if k % 2 == 0:
+            on = (uu // int(rng.integers(2, 5))) % 2 == 0
+        else:
+            on = np.zeros((size, size), bool)
+            for _ in range(30):
+                v, u, r = rng.integers(0, size, 2).tolist() + [int(rng.integers(2, 6))]
+                on |= (vv - v) ** 2 + (uu - u) ** 2 <= r * r
+        images.append((np.where(on[..., None], c0, c1).astype(np.uint8), np.ones((size, size), bool)))
+        labels.append(1 if k % 2 == 0 else 3)
+    return images, np.array(labels)
+
+
+def test_ssim_bag_of_words_separates_layouts_whatever_their_colours():
+    images, labels = _layout_images()
+    make = lambda: PlaceSVM(feature="ssim_bow", kernel="rbf", num_words=8, augment=False)  # noqa: E731
+    result = holdout_protocol(images, labels, make, (38.0, 38.0), repeats=2)
+    assert result["overall"] == 1.0 and set(result["per_class"]) == {"corridor", "open_space"}
+    assert METHODS["ssim_rbf"]().feature_name == "ssim_bow"
