@@ -28,8 +28,6 @@ from omnideep.baselines.place.svm import (
     svm_scores,
 )
 
-from omnideep.frame import Frame
-
 __all__ = ["CLASSIFIERS", "CnnFeature", "PlaceCnnFeatures", "fit_place_classifier", "place_classifier_scores"]
 
 #: Classifiers of table 6.5's comparison: kernel SVMs one-vs-all, or a random forest.
@@ -179,13 +177,6 @@ class PlaceCnnFeatures(PlaceImageBaseline):
             raise RuntimeError("PlaceCnnFeatures: predict before fit")
         return place_classifier_scores(self.fitted, self.feature.transform_batch(images))
 
-    def predict_images(self, images) -> np.ndarray:
-        """``(m,)`` place ids of ``(rgb, valid)`` images."""
-        return self.scores_images(images).argmax(axis=1)
-
-    def predict(self, frame: Frame) -> dict[str, np.ndarray]:
-        s = self.scores_images([(np.asarray(frame.omni_rgb), np.asarray(frame.omni_valid, bool))])[0]
-        return {"place": np.asarray(int(np.argmax(s)), np.int64)}
 
     def get_state(self) -> dict[str, Any]:
         if self.fitted is None:

@@ -23,8 +23,6 @@ from omnideep.baselines.place.svm import (
     svm_scores,
 )
 
-from omnideep.frame import Frame
-
 __all__ = ["COMBINATIONS", "kernel_weights", "vote", "PlaceEnsemble"]
 
 #: Combination rules: votes over members, or one SVM on a weighted sum of their kernels.
@@ -178,10 +176,6 @@ class PlaceEnsemble(PlaceImageBaseline):
             k = sum(w * g for w, g in zip(self.weights, grams, strict=True))
             return svm_scores(self.svms[0], k).argmax(axis=1)
         return vote([svm_scores(s, g) for s, g in zip(self.svms, grams, strict=True)], self.combination, self.weights)
-
-    def predict(self, frame: Frame) -> dict[str, np.ndarray]:
-        ids = self.predict_images([(np.asarray(frame.omni_rgb), np.asarray(frame.omni_valid, bool))])
-        return {"place": np.asarray(int(ids[0]), np.int64)}
 
     def get_state(self) -> dict[str, Any]:
         return {

@@ -130,6 +130,18 @@ class PlaceImageBaseline(Baseline):
         cam = data.manifest["camera"]
         self.fit_images(images, labels, (float(cam["cx"]), float(cam["cy"])))
 
+    def scores_images(self, images) -> np.ndarray:
+        """``(m, 4)`` class scores of ``(rgb, valid)`` images (subclasses)."""
+        raise NotImplementedError(f"{type(self).__name__} has no per-class scores")
+
+    def predict_images(self, images) -> np.ndarray:
+        """``(m,)`` place ids of ``(rgb, valid)`` images: the best-scoring class."""
+        return self.scores_images(images).argmax(axis=1)
+
+    def predict(self, frame: Frame) -> dict[str, np.ndarray]:
+        ids = self.predict_images([(np.asarray(frame.omni_rgb), np.asarray(frame.omni_valid, bool))])
+        return {"place": np.asarray(int(ids[0]), np.int64)}
+
     def use_camera(self, manifest: dict[str, Any]) -> None:
         """Run on images of another camera: whole-image histograms, GIST (resized) and
         bag-of-words vectors are normalised per image, so only the mirror centre (used by the
@@ -208,14 +220,6 @@ class PlaceSVM(PlaceImageBaseline):
         """``(m, 4)`` decision values of ``(rgb, valid)`` images."""
         return self.scores_vectors(featurise(self.feature, images))
 
-    def predict_images(self, images) -> np.ndarray:
-        """``(m,)`` place ids of ``(rgb, valid)`` images."""
-        return self.scores_images(images).argmax(axis=1)
-
-
-    def predict(self, frame: Frame) -> dict[str, np.ndarray]:
-        s = self.scores_images([(np.asarray(frame.omni_rgb), np.asarray(frame.omni_valid, bool))])[0]
-        return {"place": np.asarray(int(np.argmax(s)), np.int64)}
 
     def get_state(self) -> dict[str, Any]:
         return {"feature": self.feature.get_state(), "x_train": self.x_train, "params": dict(self.params),
