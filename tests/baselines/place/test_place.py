@@ -12,19 +12,6 @@ SIZE = 48
 CENTRE = ((SIZE - 1) / 2, (SIZE - 1) / 2)
 
 
-def _images(n_per_class: int = 8, seed: int = 0):
-    """Class 0: smooth reddish images; class 2: noisy bluish ones (different texture and colour)."""
-    rng = np.random.default_rng(seed)
-    valid = np.ones((SIZE, SIZE), bool)
-    images, labels = [], []
-    for k in range(2 * n_per_class):
-        cls = 0 if k % 2 == 0 else 2
-        base = np.array([170, 60, 50]) if cls == 0 else np.array([50, 70, 170])
-        noise = rng.normal(0, 2 if cls == 0 else 40, (SIZE, SIZE, 1))
-        rgb = np.clip(base + noise + rng.normal(0, 8, 3), 0, 255).astype(np.uint8)
-        images.append((rgb, valid))
-        labels.append(cls)
-    return images, np.array(labels)
 
 
 def test_augmentation_makes_six_images_and_rotation_by_90_matches_rot90():
@@ -41,8 +28,8 @@ def test_balanced_subset_has_equal_class_counts():
 
 
 @pytest.mark.parametrize("feature,kernel", [("lbp_riu", "rbf"), ("colour_rgb", "exp_chi2"), ("colour_hsv", "intersection"), ("lbp_hf", "linear")])
-def test_single_feature_svm_separates_two_place_looks_under_the_protocol(feature, kernel):
-    images, labels = _images()
+def test_single_feature_svm_separates_two_place_looks_under_the_protocol(feature, kernel, two_texture_images):
+    images, labels = two_texture_images(SIZE)
     result = holdout_protocol(images, labels, lambda: PlaceSVM(feature=feature, kernel=kernel), CENTRE, repeats=2)
     assert result["overall"] == 1.0 and set(result["per_class"]) == {"room", "doorway"}
     assert result["num_images"] == 16
@@ -62,8 +49,8 @@ def test_votes_and_kernel_weights_follow_the_thesis_formulas():
 
 
 @pytest.mark.parametrize("combination", ["majority", "kernel_6.6.15"])
-def test_ensembles_combine_members(combination):
-    images, labels = _images()
+def test_ensembles_combine_members(combination, two_texture_images):
+    images, labels = two_texture_images(SIZE)
     make = lambda: PlaceEnsemble(members=["lbp_riu:rbf", "colour_rgb:exp_chi2"], combination=combination, augment=False, folds=2)  # noqa: E731
     assert holdout_protocol(images, labels, make, CENTRE, repeats=1)["overall"] == 1.0
 
@@ -91,10 +78,10 @@ def test_place_svm_rejects_histogram_kernels_on_gist():
         PlaceSVM(feature="sift")
 
 
-def test_protocol_tables_score_every_configuration():
+def test_protocol_tables_score_every_configuration(two_texture_images):
     from omnideep.baselines.place.tables import protocol_tables
 
-    images, labels = _images(6)
+    images, labels = two_texture_images(SIZE, 6)
     out = protocol_tables(images, labels, CENTRE, features=("lbp_riu", "colour_rgb"), repeats=1, num_words=10)
     res = out["results"]
     assert set(res) == {"lbp_riu:rbf", "lbp_riu:linear", "colour_rgb:exp_chi2", "colour_rgb:linear"}

@@ -10,13 +10,14 @@ from omnideep.baselines.place.protocol import holdout_protocol
 from omnideep.baselines.place.tables import protocol_tables
 from omnideep.models.perception import PerceptionNet
 
+import omnideep
 from omnideep.data.labelled import LabelledDataset
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 SIZE = 64
 CENTRE = ((SIZE - 1) / 2, (SIZE - 1) / 2)
-SHIPPED = Path("/tmp/runs/ship/version_1/checkpoints/best-epoch=05.ckpt")
+SHIPPED = Path(omnideep.__file__).parent / "assets" / "perception-small.ckpt"  # the shipped model
 
 
 def _camera(size: int = SIZE) -> dict:
@@ -33,18 +34,6 @@ def _checkpoint(path: Path, camera: dict) -> Path:
     return path
 
 
-def _images(n_per_class: int = 6, seed: int = 0):
-    """Class 0: smooth reddish images; class 2: noisy bluish ones."""
-    rng = np.random.default_rng(seed)
-    valid = np.ones((SIZE, SIZE), bool)
-    images, labels = [], []
-    for k in range(2 * n_per_class):
-        cls = 0 if k % 2 == 0 else 2
-        base = np.array([170, 60, 50]) if cls == 0 else np.array([50, 70, 170])
-        noise = rng.normal(0, 2 if cls == 0 else 40, (SIZE, SIZE, 1))
-        images.append((np.clip(base + noise + rng.normal(0, 8, 3), 0, 255).astype(np.uint8), valid))
-        labels.append(cls)
-    return images, np.array(labels)
 
 
 def test_pooled_cnn_features_are_unchanged_by_a_90_degree_turn(tmp_path):
@@ -70,17 +59,17 @@ def test_cnn_features_need_an_existing_checkpoint(tmp_path):
 
 
 @pytest.mark.parametrize("classifier", ["linear", "rbf", "random_forest"])
-def test_cnn_feature_classifiers_separate_two_place_looks_under_the_protocol(tmp_path, classifier):
+def test_cnn_feature_classifiers_separate_two_place_looks_under_the_protocol(tmp_path, classifier, two_texture_images):
     ckpt = str(_checkpoint(tmp_path / "net.ckpt", _camera()))
-    images, labels = _images()
+    images, labels = two_texture_images(SIZE, 6)
     make = lambda: PlaceCnnFeatures(checkpoint=ckpt, classifier=classifier, n_estimators=20)  # noqa: E731
     result = holdout_protocol(images, labels, make, CENTRE, repeats=1)
     assert result["overall"] == 1.0 and set(result["per_class"]) == {"room", "doorway"}
 
 
-def test_protocol_tables_score_learned_features_and_forests(tmp_path):
+def test_protocol_tables_score_learned_features_and_forests(tmp_path, two_texture_images):
     feature = CnnFeature(_checkpoint(tmp_path / "net.ckpt", _camera()))
-    images, labels = _images(4)
+    images, labels = two_texture_images(SIZE, 4)
     out = protocol_tables(images, labels, CENTRE, features=("colour_rgb",), repeats=1,
                           learned={"cnn": feature.transform_batch}, forest=True)
     res = out["results"]
@@ -101,7 +90,6 @@ def test_cnn_place_method_round_trips_on_the_dataset_camera(tiny_labelled_datase
         assert a.shape == () and int(a) == int(b)
 
 
-@pytest.mark.skipif(not SHIPPED.is_file(), reason="no trained checkpoint on this machine")
 def test_shipped_checkpoint_gives_pooled_features(tiny_labelled_dataset):
     data = LabelledDataset(tiny_labelled_dataset, "groundtruth")
     frame, _ = next(iter(data))
