@@ -149,6 +149,10 @@ class PerceptionModule(L.LightningModule):
         scheduler: ``"onecycle"`` or ``"constant"``.
         mc_dropout_samples: at test time, also score rejection by MC-dropout with this many
             dropout passes per batch (``0``: off; :mod:`omnideep.models.mc_dropout`).
+        init_from: fine-tune: start from the network weights of this PerceptionModule
+            checkpoint (``weights_only``; not the optimizer or schedule, unlike ``--ckpt_path``).
+            Weights of modules the checkpoint lacks (e.g. a new ``azimuth_encoding`` block)
+            keep their initialisation; any other mismatch is an error naming the keys.
     """
 
     def __init__(
@@ -160,6 +164,7 @@ class PerceptionModule(L.LightningModule):
         door_pos_weight: float = 3.0,
         scheduler: Literal["onecycle", "constant"] = "onecycle",
         mc_dropout_samples: int = 0,
+        init_from: str | None = None,
     ) -> None:
         super().__init__()
         unknown = sorted(set(loss_weights or {}) - set(LOSS_NAMES))
@@ -174,6 +179,8 @@ class PerceptionModule(L.LightningModule):
         self.lr, self.weight_decay = lr, weight_decay
         self.loss_weights = {name: float((loss_weights or {}).get(name, 1.0)) for name in LOSS_NAMES}
         self.door_pos_weight, self.scheduler = door_pos_weight, scheduler
+        if init_from:
+            self.init_report = init_net_from_checkpoint(self.net, init_from)
         fuzzy = bool(net.config.get("fuzzy", False))
         self.val_metrics = PerceptionMetrics(net.tasks, fuzzy=fuzzy)
         self.mc_dropout_samples = int(mc_dropout_samples)
@@ -334,6 +341,30 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     if not isinstance(ckpt.get("net_config"), dict):
         raise ValueError(f"{path}: no 'net_config' entry (not written by PerceptionModule)")
     return ckpt
+
+
+def init_net_from_checkpoint(net: PerceptionNet, path: str | Path) -> dict[str, list[str]]:
+    """Load a checkpoint's network weights into ``net`` (fine-tuning), leaving parameters the
+    checkpoint does not have at their initialisation.
+
+    Returns:
+        ``{"loaded": [...], "new": [...]}`` parameter / buffer names.
+
+    Raises:
+        ValueError: a checkpoint key the network does not have, or a shape mismatch (the
+            message names the file and the keys).
+    """
+    ckpt = read_checkpoint(path)
+    state = {k[len("net."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
+    ours = net.state_dict()
+    unexpected = sorted(set(state) - set(ours))
+    wrong = sorted(k for k in set(state) & set(ours) if tuple(state[k].shape) != tuple(ours[k].shape))
+    if unexpected or wrong:
+        raise ValueError(
+            f"{path}: weights do not fit the network: unexpected {unexpected[:5]}, shape mismatch {wrong[:5]}"
+        )
+    net.load_state_dict(state, strict=False)
+    return {"loaded": sorted(state), "new": sorted(set(ours) - set(state))}
 
 
 def net_from_checkpoint(path: str | Path, *, camera: dict | None = None) -> PerceptionNet:

@@ -153,3 +153,18 @@ def test_training_lowers_the_loss_and_the_checkpoint_rebuilds_the_net(tmp_path):
         net_from_checkpoint(tmp_path / "missing.ckpt")
     with pytest.raises(ValueError, match="loss_weights"):
         PerceptionModule(_net(), loss_weights={"sonar": 1.0})
+
+
+def test_init_from_loads_the_shared_weights_and_keeps_new_modules(tmp_path):
+    old = _net()
+    ckpt = tmp_path / "old.ckpt"
+    torch.save({"state_dict": {f"net.{k}": v for k, v in old.state_dict().items()}, "net_config": old.config}, ckpt)
+    torch.manual_seed(1)
+    new = _net(azimuth_encoding=True)
+    mixer = {k: v.clone() for k, v in new.azimuth_mixer.state_dict().items()}
+    module = PerceptionModule(new, init_from=str(ckpt))
+    assert all(k.startswith("azimuth_mixer.") for k in module.init_report["new"]) and module.init_report["new"]
+    torch.testing.assert_close(new.encoder.state_dict(), old.encoder.state_dict())
+    torch.testing.assert_close(new.azimuth_mixer.state_dict(), mixer)  # not in the checkpoint: untouched
+    with pytest.raises(ValueError, match="shape mismatch"):
+        PerceptionModule(_net(width=8), init_from=str(ckpt))
