@@ -131,8 +131,21 @@ class LabelledDataset:
             if seen >= self.max_frames:
                 break
             out.append(s)
-            seen += int(s["frames"])
+            seen += self._frames_read(s)
         return out
+
+    def _frames_read(self, shard: dict) -> int:
+        """Frames of ``shard`` the iteration yields (before ``max_frames``): all of them, or with
+        ``per_sequence`` those among the first ``per_sequence`` frames of their sequence."""
+        if self.per_sequence is None:
+            return int(shard["frames"])
+        first, last = int(shard["first_frame"]), int(shard["first_frame"]) + int(shard["frames"])
+        count = 0
+        for q in self.manifest["sequences"]:
+            start = int(q["first_frame"])
+            end = start + min(int(q["frames"]), self.per_sequence)
+            count += max(0, min(end, last) - max(start, first))
+        return count
 
     def __len__(self) -> int:
         total = int(self.manifest["counts"]["frames"])

@@ -52,7 +52,9 @@ def test_per_sequence_keeps_the_first_frames_of_every_sequence(tiny_labelled_dat
     assert [r[0][0].sequence for r in runs] == [0, 1]
     full = list(LabelledDataset(tiny_labelled_dataset, "groundtruth"))
     assert runs[1][0][0].time == full[6][0].time  # the second sequence starts at its first frame
-    assert len(LabelledDataset(tiny_labelled_dataset, "groundtruth", per_sequence=2, max_frames=3)) == 3
+    both = LabelledDataset(tiny_labelled_dataset, "groundtruth", per_sequence=2, max_frames=3)
+    got = [(f.sequence, f.time) for f, _ in both]
+    assert len(both) == 3 and got == [(f.sequence, f.time) for r in runs for f, _ in r][:3]  # reaches sequence 1
     with pytest.raises(ValueError, match="per_sequence"):
         LabelledDataset(tiny_labelled_dataset, "groundtruth", per_sequence=0)
 
