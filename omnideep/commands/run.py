@@ -70,6 +70,9 @@ def run(args: argparse.Namespace) -> int:
     for b in metrics["behaviors"]:
         mark = "ok " if b["success"] else "FAIL"
         print(f"  [{mark}] {b['name']}: {b['status']} ({b['message']})")
+    for event in metrics["faults"]:
+        details = ", ".join(f"{k} {v}" for k, v in event.items() if k not in ("step", "fault"))
+        print(f"  [fault] frame {event['step']}: {event['fault']}" + (f" ({details})" if details else ""))
     print(json.dumps(summary, indent=2))
     print(f"run: wrote metrics.json, map.pgm/map.yaml, occupancy.png, semantic_map.png, trajectory.png, run.mcap in {args.out}",
           file=sys.stderr)

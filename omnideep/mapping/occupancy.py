@@ -17,6 +17,7 @@ and ``l`` is clamped to ``[l_min, l_max]`` so a cell can still change its mind.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -240,8 +241,14 @@ class OccupancyGrid:
         return probability(self.log_odds).astype(np.float32)
 
     def free_mask(self, threshold: float = 0.5) -> np.ndarray:
-        """``(rows, cols)`` bool: observed cells with occupancy below ``threshold``."""
-        return self.observed & (self.probabilities() < threshold)
+        """``(rows, cols)`` bool: observed cells with occupancy below ``threshold``.
+
+        Compared in log-odds (``l < logit(threshold)``, the same cells as
+        ``probabilities() < threshold``) so that the loop's per-frame call skips the
+        full-map sigmoid."""
+        if not 0.0 < threshold < 1.0:
+            raise ValueError(f"free_mask threshold must be in (0, 1), got {threshold}")
+        return self.observed & (self.log_odds < math.log(threshold / (1.0 - threshold)))
 
 
 @dataclass(frozen=True)

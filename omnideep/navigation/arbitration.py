@@ -7,13 +7,15 @@ The :class:`Arbiter` runs a mission (a list of them) one frame at a time:
 1. **safety** (:class:`omnideep.navigation.safety.SafetySupervisor`): missing or stale
    perception, an odometry spike or an unknown front stops the robot, with the reason; a
    spike is absorbed into an odometry correction so the behaviors see continuous odometry;
-   the blind disc of the bird's-eye grid is then filled from earlier frames (``memory``);
+   the laser's hits are marked as obstacles (``laser_safety``) and the blind disc of the
+   bird's-eye grid is then filled from earlier frames (``memory``);
 2. **activation**: before a behavior starts, the place recogniser (place probabilities
    averaged over the last ``place_window`` frames) must report one of its start places,
    else the behavior is *rejected* (reported, and the mission moves on);
 3. **stages**: the active stage runs every frame; **obstacle avoidance**
-   (:class:`omnideep.navigation.avoidance.ObstacleAvoidance`) overrides its command while an
-   obstacle is in the frontal region and the stage asks to move forward (a turn in place
+   (:class:`omnideep.navigation.avoidance.ObstacleAvoidance`) overrides its command while the
+   path along the heading the stage steers to (its turn rate times ``steer_horizon``) is
+   blocked and the stage asks to move forward (a turn in place
    cannot hit anything with the robot's disc footprint, so it passes and ends a manoeuvre);
 4. **end check**: after the last stage the robot stands still for ``verify_frames`` frames
    and the place recogniser's answer is compared with the commanded end places: the
@@ -35,7 +37,7 @@ import numpy as np
 
 from omnideep.classes import PLACE
 from omnideep.config import check_fields, config_from_dict
-from omnideep.navigation.avoidance import AvoidanceConfig, ObstacleAvoidance
+from omnideep.navigation.avoidance import AvoidanceConfig, ObstacleAvoidance, with_laser_obstacles
 from omnideep.navigation.behavior import Stage
 from omnideep.navigation.command import DEFAULT_LIMITS, STOP, Command, RobotLimits
 from omnideep.navigation.perception import FreeSpaceMemory, Percept
@@ -60,6 +62,14 @@ class ArbiterConfig:
         abort_on_failure: stop the whole mission at the first rejected or failed behavior.
         memory: fill the unknown bird's-eye cells (the blind disc under the robot) from
             earlier frames (:class:`omnideep.navigation.perception.FreeSpaceMemory`).
+        steer_horizon: the heading a stage steers to is its turn rate times this, seconds
+            (what obstacle avoidance checks the path along).
+        laser_safety: the laser's hits (a percept with ``laser_azimuth``) are marked as
+            obstacles in the bird's-eye grid the behaviors and obstacle avoidance see (and
+            remembered into the blind disc with it): they place overhanging furniture where
+            the floor-only view cannot
+            (:func:`omnideep.navigation.avoidance.with_laser_obstacles`); the maps still
+            use vision only.
     """
 
     place_window: int = 5
@@ -67,6 +77,8 @@ class ArbiterConfig:
     max_frames: int = 1500
     abort_on_failure: bool = False
     memory: bool = True
+    steer_horizon: float = 1.0
+    laser_safety: bool = True
 
     def __post_init__(self) -> None:
         check_fields(
@@ -75,6 +87,7 @@ class ArbiterConfig:
                 "place_window": self.place_window >= 1,
                 "verify_frames": self.verify_frames >= 1,
                 "max_frames": self.max_frames >= 1,
+                "steer_horizon": self.steer_horizon > 0,
             },
         )
 
@@ -257,6 +270,23 @@ class Arbiter:
             return self._report(percept, "finished", "mission finished", STOP)
         if reason is not None:
             return self._report(percept, "stopped", reason, STOP)
+        if (
+            self.config.laser_safety
+            and percept.free is not None
+            and percept.laser is not None
+            and percept.laser_azimuth is not None
+        ):
+            percept = dataclasses.replace(
+                percept,
+                free=with_laser_obstacles(
+                    percept.free,
+                    percept.resolution,
+                    percept.laser,
+                    percept.laser_azimuth,
+                    mount_x=percept.laser_mount_x,
+                    max_range=percept.laser_max_range,
+                ),
+            )
         if self._memory is not None and percept.free is not None:
             percept = dataclasses.replace(
                 percept,
@@ -308,7 +338,13 @@ class Arbiter:
             # A turn in place cannot hit anything (a disc robot): it passes, no manoeuvre.
             self.avoidance.reset()
             return self._report(percept, "running", out.message, out.command)
-        avoid = self.avoidance.step(percept.free, percept.resolution)
+        desired = out.command.w * self.config.steer_horizon
+        avoid = self.avoidance.step(
+            percept.free,
+            percept.resolution,
+            desired=desired,
+            narrow=bool(getattr(stage, "narrow", False)),
+        )
         if avoid is not None:
             obstacle = self.avoidance.obstacle
             what = (

@@ -20,7 +20,8 @@ The traversal runs in phases (:class:`DoorTraversal`):
    The robot turns in place to face the opening once it is on the normal (**rotate**).
 3. **servo**: visual servoing through the opening; the EKF is no longer used at short range;
 4. **exit**: once the posts pass beside the robot (the door's aperture exceeds
-   ``exit_aperture``) or drop out of view, straight on for ``exit_distance`` by odometry.
+   ``exit_aperture``), drop out of view, or the door EKF predicted by odometry puts the
+   robot ``exit_past`` beyond the door line, straight on for ``exit_distance`` by odometry.
 
 A door seen closed (:data:`omnideep.classes.DOOR_STATE` ``closed``) or lost for
 ``lost_frames`` frames before the exit ends the traversal with a failure.
@@ -64,6 +65,9 @@ class DoorPassingConfig:
             EKF has localised it, radians.
         exit_aperture: the door subtending more than this means the robot is in it, radians.
         exit_distance: distance driven straight on after the posts pass, metres.
+        exit_past: the traversal is also through once the door EKF (predicted by odometry
+            while servoing) puts the robot this far beyond the door line, metres (the
+            perception may keep reporting a door ahead from inside the doorway).
         lost_frames: frames without the door (before the exit) that end in failure.
         match_gate: a sighting must lie this close to the door's expected bearing, radians.
         threshold: door-probability threshold of a sighting.
@@ -80,6 +84,7 @@ class DoorPassingConfig:
     servo_aperture: float = math.radians(50.0)
     exit_aperture: float = math.radians(150.0)
     exit_distance: float = 1.0
+    exit_past: float = 0.3
     lost_frames: int = 5
     match_gate: float = math.radians(35.0)
     threshold: float = 0.5
@@ -101,6 +106,7 @@ class DoorPassingConfig:
                 "servo_aperture": 0 < self.servo_aperture < self.exit_aperture,
                 "exit_aperture": 0 < self.exit_aperture < 2 * math.pi,
                 "exit_distance": self.exit_distance >= 0,
+                "exit_past": self.exit_past > 0,
                 "lost_frames": self.lost_frames >= 1,
                 "match_gate": self.match_gate > 0,
                 "threshold": 0 < self.threshold < 1,
@@ -164,6 +170,12 @@ class DoorTraversal:
 
     name = "door traversing"
 
+    @property
+    def narrow(self) -> bool:
+        """Whether the robot is threading the opening (obstacle avoidance checks the narrow
+        strip then, :class:`omnideep.navigation.avoidance.AvoidanceConfig`)."""
+        return self.phase in ("servo", "exit")
+
     def __init__(
         self,
         bearing: float | None = None,
@@ -183,6 +195,8 @@ class DoorTraversal:
         self._lost = 0
         self._exit_from: np.ndarray | None = None
         self._goal_x: float | None = None
+        self._servo_from: np.ndarray | None = None
+        self._servo_range: float | None = None
 
     def _track(self, percept: Percept) -> DoorSighting | None:
         # Step: the expected bearing follows the robot's rotation since the last frame.
@@ -219,6 +233,9 @@ class DoorTraversal:
             )
         if s is None:
             self._lost += 1
+            if self.phase == "servo" and self._past_door(o):
+                self._enter_exit(o)
+                return StageOutput(saturate(c.v0, 0.0, self.limits), message="past the door line")
             if self.phase == "servo":
                 if self._lost >= 2:
                     self._enter_exit(o)
@@ -233,6 +250,9 @@ class DoorTraversal:
             return StageOutput(Command(0.0, 0.0), message="looking for the door")
         self._lost = 0
         state = self.ekf.update(o, (s.left, s.right)) if self.phase != "servo" else None
+        if self.phase == "servo" and self._past_door(o):
+            self._enter_exit(o)
+            return StageOutput(saturate(c.v0, 0.0, self.limits), message="past the door line")
         if self.phase == "servo" and s.aperture >= c.exit_aperture:
             self._enter_exit(o)
             return StageOutput(saturate(c.v0, 0.0, self.limits), message="in the doorway")
@@ -240,6 +260,10 @@ class DoorTraversal:
             if state is None:
                 if s.aperture >= c.servo_aperture and abs(s.centre) < math.radians(30.0):
                     self.phase = "servo"
+                    # No EKF: the door's distance from its aperture and the width prior.
+                    half = max(s.aperture / 2.0, 1e-3)
+                    self._servo_from = o.copy()
+                    self._servo_range = c.ekf.width_prior / 2.0 / math.tan(half)
                     return StageOutput(
                         servo_control(s.left, s.right, c.v0, c.k_servo, self.limits),
                         message="traversing the door",
@@ -276,6 +300,20 @@ class DoorTraversal:
             servo_control(s.left, s.right, c.v0, c.k_servo, self.limits),
             message="traversing the door",
         )
+
+    def _past_door(self, odometry: np.ndarray) -> bool:
+        """Whether the door EKF, predicted by odometry alone while servoing (the posts are
+        too near to triangulate), puts the robot ``exit_past`` beyond the door line; without
+        an EKF (a door servoed through head-on), whether the robot has driven the door's
+        range at the start of servoing (``width_prior / 2 / tan(aperture / 2)``) plus
+        ``exit_past``."""
+        if not self.ekf.initialized:
+            if self._servo_from is None or self._servo_range is None:
+                return False
+            travelled = math.hypot(*(np.asarray(odometry)[:2] - self._servo_from[:2]))
+            return travelled >= self._servo_range + self.config.exit_past
+        pose = self.ekf.update(odometry, None)
+        return pose is not None and float(pose[0]) >= self.config.exit_past
 
     def _enter_exit(self, odometry: np.ndarray) -> None:
         if self.phase != "exit":

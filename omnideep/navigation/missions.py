@@ -7,12 +7,14 @@ A :class:`MissionStep` is the plain description the command language
 =================================  ===================  ===========================================  ===================
 high-level behavior                start places         stages                                       end places
 =================================  ===================  ===========================================  ===================
-follow corridor (until the end)    corridor             corridor following until a wall              corridor, open_space
+follow corridor (until the end)    corridor             corridor following until a wall or a hall    corridor, open_space
 follow corridor until door N [S]   corridor             corridor following until door N on side S    corridor, doorway
 follow hallway                     open_space           heading hold until a wall                    open_space
 enter (the N-th) room [on S]       corridor, open_space corridor following until door N on S (when   room
-                                   doorway              N is given), door passing towards side S
-get out of the room                room, doorway        door passing (the most probable open door)   corridor, open_space
+                                   doorway              N is given), door passing towards side S,
+                                                        on until the recogniser says room
+get out of the room                room, doorway        door passing (the most probable open door),  corridor, open_space
+                                                        on until it says corridor or open space
 traverse the doorway               anywhere             door passing (the door ahead, else the most  not doorway
                                                         probable open one)
 =================================  ===================  ===========================================  ===================
@@ -32,6 +34,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from omnideep.classes import PLACE
 from omnideep.config import check_fields, config_from_dict
 from omnideep.navigation.arbitration import Arbiter, ArbiterConfig, TripletBehavior
 from omnideep.navigation.avoidance import AvoidanceConfig
@@ -41,7 +44,7 @@ from omnideep.navigation.corridor import CorridorConfig, CorridorFollowing
 from omnideep.navigation.door_passing import DoorPassingConfig, DoorTraversal
 from omnideep.navigation.perception import Percept
 from omnideep.navigation.safety import SafetyConfig
-from omnideep.navigation.stops import StopCondition, UntilDoor, UntilWall
+from omnideep.navigation.stops import FirstOf, StopCondition, UntilDoor, UntilPlace, UntilWall
 from omnideep.sim.robot import wrap_angle
 
 __all__ = [
@@ -49,6 +52,7 @@ __all__ = [
     "MissionStep",
     "NavigationConfig",
     "HallwayFollowing",
+    "AdvanceIntoPlace",
     "build_behavior",
     "build_mission",
     "navigator",
@@ -151,6 +155,12 @@ class NavigationConfig:
             ``wall_distance`` so that a door near the corridor's end still comes abreast.
         hallway_speed: forward speed while following a hallway, m/s.
         hallway_gain: heading-hold gain in a hallway, 1/s.
+        advance_frames: after door passing, the robot goes on until the place recogniser
+            reports the commanded place for this many frames ...
+        advance_distance: ... or this many metres (:class:`AdvanceIntoPlace`).
+        open_space_frames: "until the end" of a corridor also holds once the place
+            recogniser reports open space for this many frames in a row (the corridor opened
+            into a hall).
     """
 
     limits: RobotLimits = field(default_factory=RobotLimits)
@@ -163,6 +173,9 @@ class NavigationConfig:
     end_distance: float = 0.7
     hallway_speed: float = 0.35
     hallway_gain: float = 1.0
+    open_space_frames: int = 5
+    advance_frames: int = 3
+    advance_distance: float = 1.5
 
     def __post_init__(self) -> None:
         check_fields(
@@ -172,6 +185,9 @@ class NavigationConfig:
                 "end_distance": self.end_distance > 0,
                 "hallway_speed": self.hallway_speed > 0,
                 "hallway_gain": self.hallway_gain > 0,
+                "open_space_frames": self.open_space_frames >= 1,
+                "advance_frames": self.advance_frames >= 1,
+                "advance_distance": self.advance_distance >= 0,
             },
         )
 
@@ -219,6 +235,68 @@ class HallwayFollowing:
         )
 
 
+class AdvanceIntoPlace:
+    """After a doorway: straight on (heading hold on odometry) until the place recogniser
+    reports one of ``places`` for ``frames`` frames in a row, or ``max_distance`` is driven.
+
+    Door passing ends a short way past the door line, where the recogniser can still see the
+    doorway around the robot; this stage carries the robot on into the room (or the corridor)
+    so that the end check sees the place it was commanded to. It never fails: the end check
+    does.
+
+    Args:
+        places: :data:`omnideep.classes.PLACE` names.
+        frames: consecutive frames needed.
+        max_distance: metres at most.
+        speed: forward speed, m/s.
+        gain: heading-hold gain, 1/s.
+        limits: velocity limits.
+    """
+
+    name = "advancing into the place"
+
+    def __init__(
+        self,
+        places: tuple[str, ...],
+        frames: int,
+        max_distance: float,
+        speed: float,
+        gain: float,
+        limits: RobotLimits,
+    ) -> None:
+        bad = [p for p in places if p not in PLACE]
+        if bad or not places:
+            raise ValueError(f"AdvanceIntoPlace.places must be names in {PLACE}, got {places}")
+        self.places = tuple(places)
+        self.frames = frames
+        self.max_distance = max_distance
+        self.speed = speed
+        self.gain = gain
+        self.limits = limits
+        self.reset()
+
+    def reset(self) -> None:
+        self._from: np.ndarray | None = None
+        self._heading: float | None = None
+        self._streak = 0
+
+    def step(self, percept: Percept) -> StageOutput:
+        o = np.asarray(percept.odometry, np.float64)
+        if self._from is None:
+            self._from, self._heading = o.copy(), float(o[2])
+        self._streak = self._streak + 1 if percept.place_name in self.places else 0
+        if self._streak >= self.frames:
+            return StageOutput(Command(0.0, 0.0), done=True, message=f"in {percept.place_name}")
+        if math.hypot(*(o[:2] - self._from[:2])) >= self.max_distance:
+            return StageOutput(
+                Command(0.0, 0.0), done=True, message=f"advanced {self.max_distance:g} m"
+            )
+        error = float(wrap_angle(self._heading - float(o[2])))
+        return StageOutput(
+            saturate(self.speed, self.gain * error, self.limits), message="advancing"
+        )
+
+
 def _side_bearing(side: Side) -> float | None:
     return {"left": math.pi / 2, "right": -math.pi / 2, "any": None}[side]
 
@@ -230,9 +308,17 @@ def build_behavior(
     c = config
     name = step.text or step.describe()
 
+    def advance(places: tuple[str, ...]) -> AdvanceIntoPlace:
+        return AdvanceIntoPlace(
+            places, c.advance_frames, c.advance_distance, c.hallway_speed, c.hallway_gain, c.limits
+        )
+
     def stop_of(until: Until | None) -> StopCondition:
         if until is None or until.what == "wall":
-            return UntilWall(c.wall_distance)
+            # The end of a corridor: a wall ahead, or the corridor opening into a hall.
+            return FirstOf(
+                UntilWall(c.wall_distance), UntilPlace("open_space", c.open_space_frames)
+            )
         return UntilDoor(until.side, until.ordinal)
 
     if step.kind == "follow_corridor":
@@ -271,6 +357,7 @@ def build_behavior(
                 out.append(_DoorAfter(until, c.door, c.limits))
             else:
                 out.append(DoorTraversal(_side_bearing(step.side), c.door, c.limits))
+            out.append(advance(("room",)))
             return out
 
         return TripletBehavior(name, ("corridor", "open_space", "doorway"), stages, ("room",))
@@ -278,7 +365,7 @@ def build_behavior(
         return TripletBehavior(
             name,
             ("room", "doorway"),
-            lambda: [DoorTraversal(None, c.door, c.limits)],
+            lambda: [DoorTraversal(None, c.door, c.limits), advance(("corridor", "open_space"))],
             ("corridor", "open_space"),
         )
     return TripletBehavior(

@@ -61,6 +61,10 @@ class Percept:
         door_azimuth: ``(W_p,)`` azimuth of each column, radians (``panorama_azimuths``).
         door_state: ``(W_p,)`` :data:`omnideep.classes.DOOR_STATE` id per column, or None.
         laser: ``(181,)`` ranges, metres, or None.
+        laser_azimuth: ``(181,)`` beam azimuths, robot frame, radians, or None (then the
+            scan is not used for obstacle avoidance).
+        laser_mount_x: the scanner's position on the robot's ``x`` axis, metres.
+        laser_max_range: readings at or beyond this hit nothing, metres.
     """
 
     time: float
@@ -72,6 +76,9 @@ class Percept:
     door_azimuth: np.ndarray | None = None
     door_state: np.ndarray | None = None
     laser: np.ndarray | None = None
+    laser_azimuth: np.ndarray | None = None
+    laser_mount_x: float = 0.0
+    laser_max_range: float = math.inf
 
     def __post_init__(self) -> None:
         _check(self.odometry, (3,), "odometry")
@@ -84,6 +91,8 @@ class Percept:
                 raise ValueError("Percept.door_azimuth is required with door_prob")
             _check(self.door_azimuth, (n,), "door_azimuth")
             _check(self.door_state, (n,), "door_state")
+        if self.laser is not None and self.laser_azimuth is not None:
+            _check(self.laser_azimuth, (len(self.laser),), "laser_azimuth")
         if not self.resolution > 0:
             raise ValueError(f"Percept.resolution must be > 0 m, got {self.resolution}")
 
@@ -210,16 +219,25 @@ class FreeSpaceMemory:
     the default rig): an obstacle passed at close range vanishes from the view exactly when
     it matters. Each frame, the previous (already filled) grid is moved into the current robot
     frame with the odometry increment (nearest cell) and copied into the current grid's
-    ``NaN`` cells; cells seen now always win.
+    ``NaN`` cells; cells seen now always win. A remembered cell is forgotten after
+    ``max_age`` frames without being seen (moving a grid by nearest cells every frame smears
+    it, most of all while the robot turns in place).
+
+    Args:
+        max_age: frames a cell is remembered without being seen again.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, max_age: int = 15) -> None:
+        if max_age < 1:
+            raise ValueError(f"FreeSpaceMemory.max_age must be >= 1 frame, got {max_age}")
+        self.max_age = max_age
         self._grid: np.ndarray | None = None
+        self._age: np.ndarray | None = None
         self._odom: np.ndarray | None = None
         self._key: tuple[tuple[int, int], float] | None = None
 
     def reset(self) -> None:
-        self._grid = self._odom = self._key = None
+        self._grid = self._age = self._odom = self._key = None
 
     def update(self, free: np.ndarray, resolution: float, odometry: np.ndarray) -> np.ndarray:
         """The grid with its unknown cells filled from memory.
@@ -235,8 +253,9 @@ class FreeSpaceMemory:
         f = np.asarray(free, np.float32)
         o = np.asarray(odometry, np.float64)
         out = f.copy()
+        age = np.zeros(f.shape, np.int32)
         key = (f.shape, float(resolution))
-        if self._grid is not None and self._key == key:
+        if self._grid is not None and self._age is not None and self._key == key:
             rel = pose_between(self._odom, o)  # current robot pose in the previous robot frame
             x, y = birdseye_xy(f.shape, resolution)
             c, s = math.cos(rel[2]), math.sin(rel[2])
@@ -248,7 +267,10 @@ class FreeSpaceMemory:
             inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
             prev = np.full(f.shape, np.nan, np.float32)
             prev[inside] = self._grid[row[inside], col[inside]]
-            unknown = ~np.isfinite(out)
-            out[unknown] = prev[unknown]
-        self._grid, self._odom, self._key = out, o, key
+            prev_age = np.zeros(f.shape, np.int32)
+            prev_age[inside] = self._age[row[inside], col[inside]] + 1
+            fill = ~np.isfinite(out) & (prev_age <= self.max_age)
+            out[fill] = prev[fill]
+            age[fill] = prev_age[fill]
+        self._grid, self._age, self._odom, self._key = out, age, o, key
         return out

@@ -32,7 +32,7 @@ from omnideep.navigation.door_ekf import DoorEKF, DoorEKFConfig
 from omnideep.navigation.perception import DoorSighting, Percept, door_sightings
 from omnideep.sim.robot import wrap_angle
 
-__all__ = ["StopCondition", "UntilDoor", "UntilWall", "UntilPlace", "free_run_ahead"]
+__all__ = ["StopCondition", "UntilDoor", "UntilWall", "UntilPlace", "FirstOf", "free_run_ahead"]
 
 Side = Literal["left", "right", "any"]
 
@@ -288,3 +288,34 @@ class UntilPlace:
     def update(self, percept: Percept) -> bool:
         self._streak = self._streak + 1 if percept.place_name == self.place else 0
         return self._streak >= self.frames
+
+
+class FirstOf:
+    """Until any of several conditions holds ("until the end": a wall, or the corridor
+    opening into a hall).
+
+    Every condition sees every frame the stage lets it see; the combination looks ahead
+    (is consulted only once the robot is lined up) when any of them does.
+
+    Args:
+        conditions: the conditions, at least one.
+    """
+
+    def __init__(self, *conditions: StopCondition) -> None:
+        if not conditions:
+            raise ValueError("FirstOf needs at least one stop condition")
+        self.conditions = conditions
+        self.ahead = any(c.ahead for c in conditions)
+        self.description = " or ".join(c.description for c in conditions)
+        self.fired: StopCondition | None = None
+
+    def reset(self) -> None:
+        for c in self.conditions:
+            c.reset()
+        self.fired = None
+
+    def update(self, percept: Percept) -> bool:
+        held = [c for c in self.conditions if c.update(percept)]
+        if held:
+            self.fired = held[0]
+        return bool(held)

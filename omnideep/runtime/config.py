@@ -53,9 +53,12 @@ class RunConfig:
         kidnap_at: frame of the localisation drive at which the robot is carried to a random
             pose without its odometry noticing (the kidnapped-robot trial); None: no kidnap.
         mcap_image_every: log every n-th omni image to the MCAP file (poses every frame).
-        faults: fault injection for tests and demos: ``drop_frames`` (frame indices whose
-            camera image is lost) and ``odometry_spike`` (a frame index whose odometry jumps
-            by 1 m).
+        faults: fault injection (:class:`omnideep.runtime.faults.FaultConfig`):
+            ``drop_frames`` (frame indices whose camera image is lost), ``odometry_spike``
+            (a frame index whose odometry jumps by 1 m), ``person_at_frame`` (a person steps
+            in front of the robot; ``person_distance``, ``person_frames``),
+            ``close_door_at_frame`` (the nearest open door ahead closes;
+            ``close_door_range``).
     """
 
     seed: int = 4242
@@ -95,9 +98,12 @@ class RunConfig:
                 "mcap_image_every": self.mcap_image_every >= 1,
             },
         )
-        unknown = sorted(set(self.faults) - {"drop_frames", "odometry_spike"})
-        if unknown:
-            raise ValueError(f"RunConfig.faults: unknown fault(s) {unknown} (known: drop_frames, odometry_spike)")
+        from omnideep.runtime.faults import FaultConfig
+
+        try:
+            FaultConfig.from_dict(dict(self.faults), source="RunConfig.faults")
+        except ValueError as e:
+            raise ValueError(f"RunConfig.faults: unknown fault or bad value ({e})") from None
 
     @property
     def model_path(self) -> Path:

@@ -131,12 +131,20 @@ def run_job(
         # Global localisation on the map just built, from a new unknown start.
         mcl_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 11]))
         localizer = MonteCarloLocalizer(probs, spec, MCLConfig(num_particles=config.particles), rng=mcl_rng)
+        # The new start (and the kidnap) lie where the map knows free floor: a robot put
+        # where it never mapped cannot match its view against the map.
+        known_free = occupancy.free_mask()
+
+        def mapped(xy: np.ndarray) -> np.ndarray:
+            j, i, inside = spec.cell_of(xy)
+            return inside & known_free[j, i]
+
         loc = localise(
             world, perception, localizer, ObstacleAvoidance(nav.avoidance, nav.limits),
-            start=start_pose_random(world), rig=config.rig, rate_hz=config.rate_hz,
+            start=start_pose_random(world, mapped), rig=config.rig, rate_hz=config.rate_hz,
             steps=config.localisation_steps, speed=config.localisation_speed,
             converged_within=config.converged_within, converged_frames=config.converged_frames,
-            kidnap_at=config.kidnap_at, progress=tick("localisation", config.localisation_steps),
+            kidnap_at=config.kidnap_at, mapped=mapped, progress=tick("localisation", config.localisation_steps),
         )
         for k, (truth, est) in enumerate(zip(loc.truth, loc.estimates, strict=True)):
             t = (mission.steps + k) / config.rate_hz
@@ -194,6 +202,7 @@ def run_job(
         "steps": mission.steps,
         "distance_m": mission.distance_m,
         "events": mission.events,
+        "faults": [e for e in mission.events if "fault" in e],
         "wall_s": time.perf_counter() - t_start,
     }
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")

@@ -6,7 +6,8 @@ Each frame of the loop, in named steps:
    odometry estimate rides along in the frame);
 2. **perceive**: the perception (the ONNX model, or ground truth for testing) turns the
    frame into a :class:`~omnideep.navigation.perception.Percept`: bird's-eye free space,
-   place probabilities, per-azimuth doors;
+   place probabilities, per-azimuth doors; the percept carries the rig's laser geometry,
+   so that the arbiter marks the scan's hits as obstacles (``ArbiterConfig.laser_safety``);
 3. **decide**: the mission's :class:`~omnideep.navigation.arbitration.Arbiter` (obstacle
    avoidance always on, the safety supervisor first) gives a unicycle command;
 4. **act**: the robot moves by the command unless the move would touch something (a
@@ -18,10 +19,13 @@ Each frame of the loop, in named steps:
 Mapping uses the robot's true pose (the thesis builds its maps with known poses, 8.3);
 localisation then runs on that map from a new, unknown start, with the noisy odometry only.
 ``loop_hz`` counts steps 2, 3 and 5 (what the robot's CPU runs per frame), not rendering.
+World faults (:mod:`omnideep.runtime.faults`: a person stepping in front, a door closing)
+change the scene before step 1 of their frame and join the collision check of step 4.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -35,6 +39,7 @@ from omnideep.frame import Frame
 from omnideep.mapping.inverse_sensor import inverse_sensor_birdseye, inverse_sensor_laser
 from omnideep.mapping.occupancy import GridSpec, OccupancyGrid
 from omnideep.mapping.semantic_map import SemanticMap
+from omnideep.navigation.avoidance import with_laser_obstacles
 from omnideep.navigation.perception import Percept
 from omnideep.sim.laser import laser_azimuths
 from omnideep.sim.odometry import Odometry
@@ -77,6 +82,7 @@ class World:
     sim: Any
     rng: np.random.Generator
     radius: float = PIONEER_RADIUS
+    faults: Any = None  # omnideep.runtime.faults.WorldFaults: objects added during the run
 
     def render(self, pose: np.ndarray, odometry: np.ndarray, t: float, index: int) -> Frame:
         return self.sim.render(pose, odometry=odometry, time=t, index=index, rng=self.rng.spawn(1)[0])
@@ -85,7 +91,9 @@ class World:
         """The pose after ``dt`` at ``(v, w)``, and whether that move collided (then the
         robot only turns on the spot, as its bumpers would stop it)."""
         new = unicycle_step(pose, v, w, dt)
-        if bool(self.building.is_free(new[None, :2], self.radius)[0]):
+        if bool(self.building.is_free(new[None, :2], self.radius)[0]) and (
+            self.faults is None or self.faults.is_free(new[:2], self.radius)
+        ):
             return new, False
         turned = unicycle_step(pose, 0.0, w, dt)
         return turned, v > 1e-6
@@ -174,13 +182,20 @@ def run_mission(
         local_size: ``(rows, cols)`` of the local grids (the laser's as the perception's).
         log: an :class:`omnideep.mapping.mcap_log.McapLog` or None.
         image_every: log every n-th omni image.
-        faults: ``drop_frames`` (frame indices without a camera image) and
-            ``odometry_spike`` (a frame index whose odometry jumps by 1 m).
+        faults: the :class:`omnideep.runtime.faults.FaultConfig` fields as a mapping:
+            ``drop_frames`` (frame indices without a camera image), ``odometry_spike`` (a
+            frame index whose odometry jumps by 1 m), ``person_at_frame`` (a person steps
+            in front of the robot), ``close_door_at_frame`` (the nearest open door ahead
+            closes); each is reported in ``events``.
         progress: called with ``(step, status line)`` each frame.
     """
-    faults = faults or {}
-    dropped = {int(i) for i in faults.get("drop_frames", [])}
-    spike_at = faults.get("odometry_spike")
+    from omnideep.runtime.faults import FaultConfig, WorldFaults
+
+    fault_config = FaultConfig.from_dict(dict(faults or {}))
+    dropped = set(fault_config.drop_frames)
+    spike_at = fault_config.odometry_spike
+    if fault_config.person_at_frame is not None or fault_config.close_door_at_frame is not None:
+        world.faults = WorldFaults(fault_config, world.building, world.sim)
     dt = 1.0 / rate_hz
     pose = np.asarray(start, np.float64).copy()
     odometry = Odometry(rig.odometry, pose)
@@ -195,9 +210,14 @@ def run_mission(
         if spike_at is not None and step == int(spike_at):
             spike = spike + np.array([1.0, 0.0, 0.0])
             out.events.append({"step": step, "fault": "odometry_spike", "jump_m": 1.0})
+        if world.faults is not None:
+            for event in world.faults.step(step, pose):
+                out.events.append(event)
+                if log is not None:
+                    log.log(t, f"fault: {event}", level="warning")
         frame = world.render(pose, odo + spike, t, step)
         t0 = time.perf_counter()
-        percept = perception.percept(frame)
+        percept = _with_laser_geometry(perception.percept(frame), rig)
         if step in dropped:
             percept = Percept(time=percept.time, odometry=percept.odometry, resolution=percept.resolution)
             out.events.append({"step": step, "fault": "dropped_frame"})
@@ -284,6 +304,16 @@ def run_mission(
     return out
 
 
+def _with_laser_geometry(percept: Percept, rig: Any) -> Percept:
+    """The percept with the rig's laser geometry, so that obstacle avoidance can use the scan."""
+    if percept.laser is None:
+        return percept
+    return dataclasses.replace(
+        percept, laser_azimuth=laser_azimuths(rig.laser), laser_mount_x=float(rig.laser.mount_x),
+        laser_max_range=float(rig.laser.max_range),
+    )
+
+
 def _inside(world: World, pose: np.ndarray) -> bool:
     place = int(world.building.place_at(pose[None, :2])[0])
     return 0 <= place < len(PLACE)
@@ -317,6 +347,7 @@ def localise(
     converged_within: float,
     converged_frames: int,
     kidnap_at: int | None = None,
+    mapped: Callable[[np.ndarray], np.ndarray] | None = None,
     progress: Callable[[int, str], None] | None = None,
 ) -> LocalisationOutcome:
     """Drive from ``start`` with obstacle avoidance only, localising globally on the map.
@@ -326,7 +357,8 @@ def localise(
     grids. The run has converged after the first frame from which the estimate stays within
     ``converged_within`` metres of the truth for ``converged_frames`` frames; the RMSE is
     over the frames after that. With ``kidnap_at``, the robot is carried to a random free
-    pose at that frame (odometry unaware), and the frames it takes to re-converge are kept.
+    pose at that frame (odometry unaware; among the points ``mapped`` accepts: somewhere the
+    map knows), and the frames it takes to re-converge are kept.
     """
     from omnideep.navigation.command import STOP, Command
 
@@ -342,7 +374,7 @@ def localise(
     for step in range(steps):
         if kidnap_at is not None and step == kidnap_at:
             # carried away: the true pose jumps, the odometry does not notice
-            pose = start_pose_random(world)
+            pose = start_pose_random(world, mapped)
             estimate_before = odometry.estimate.copy()
             odometry = Odometry(rig.odometry, pose)
             odometry.estimate = estimate_before
@@ -361,7 +393,11 @@ def localise(
         if percept.free is None:
             command = STOP
         else:
-            command = avoidance.step(percept.free, percept.resolution) or Command(speed, 0.0)
+            free = with_laser_obstacles(
+                percept.free, percept.resolution, frame.laser, laser_azimuths(rig.laser),
+                mount_x=rig.laser.mount_x, max_range=rig.laser.max_range,
+            )
+            command = avoidance.step(free, percept.resolution) or Command(speed, 0.0)
         new_pose, _ = world.move(pose, command.v, command.w, dt)
         travelled += float(np.hypot(*(new_pose[:2] - pose[:2])))
         pose = new_pose
@@ -381,9 +417,19 @@ def localise(
     return out
 
 
-def start_pose_random(world: World) -> np.ndarray:
-    """A random free pose among the building's waypoints (any place), random heading."""
+def start_pose_random(world: World, mapped: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+    """A random free pose among the building's waypoints (any place), random heading.
+
+    Args:
+        world: the simulated robot.
+        mapped: ``(N, 2) world xy -> (N,) bool``, the points the map knows as free; the pose
+            is drawn among the waypoints it accepts (all of them when it accepts none).
+    """
     wp = np.asarray(world.building.waypoints, np.float64)
+    if mapped is not None:
+        ok = np.asarray(mapped(wp[:, :2]), bool)
+        if ok.any():
+            wp = wp[ok]
     k = int(world.rng.integers(len(wp)))
     return np.array([wp[k, 0], wp[k, 1], float(world.rng.uniform(-math.pi, math.pi))])
 

@@ -136,3 +136,16 @@ def test_grid_spec_checks():
         OccupancyGrid(spec).update(np.zeros((3, 3)), np.zeros(2), 0.1)
     with pytest.raises(ValueError, match="probabilities"):
         OccupancyGrid(spec).update(np.full((3, 3), 1.5), np.zeros(3), 0.1)
+
+
+def test_free_mask_in_log_odds_matches_the_probabilities():
+    spec = GridSpec.covering(0.0, 0.0, 2.0, 1.0, 0.05)
+    grid = OccupancyGrid(spec)
+    rng = np.random.default_rng(0)
+    grid.log_odds[:] = rng.normal(size=grid.log_odds.shape)
+    grid.observed[:] = rng.random(grid.observed.shape) < 0.7
+    for threshold in (0.2, 0.5, 0.65):
+        expected = grid.observed & (grid.probabilities() < threshold)
+        np.testing.assert_array_equal(grid.free_mask(threshold), expected)
+    with pytest.raises(ValueError, match="threshold"):
+        grid.free_mask(1.0)

@@ -119,3 +119,36 @@ def test_closed_door_fails():
         )
     )
     assert out.done and out.failed and "closed" in out.message
+
+
+def test_traversal_ends_past_the_door_even_if_a_door_stays_in_view():
+    """Out of a room, the door across the corridor stays ahead of the robot: the traversal
+    ends once odometry puts the robot past the door it servoed through (its range from the
+    aperture and the width prior), not in the next room."""
+    az = panorama_azimuths(256)
+    aperture = math.radians(60.0)  # > servo_aperture: servoed head-on, without the EKF
+    prob = np.where(np.abs(az) < aperture / 2, 1.0, 0.0)
+    state = np.where(prob > 0, DOOR_STATE.index("open"), -1)
+    stage = DoorTraversal(bearing=None)
+    stage.reset()
+    c = stage.config
+    door_range = c.ekf.width_prior / 2 / math.tan(aperture / 2)
+    x, out, travelled_at_exit = 0.0, None, None
+    for k in range(200):
+        percept = Percept(
+            time=0.2 * k,
+            odometry=np.array([x, 0.0, 0.0]),
+            free=np.ones((10, 10)),
+            door_prob=prob,
+            door_azimuth=az,
+            door_state=state,
+        )
+        out = stage.step(percept)
+        if stage.phase == "exit" and travelled_at_exit is None:
+            travelled_at_exit = x
+        if out.done:
+            break
+        x += out.command.v * 0.2
+    assert out is not None and out.done and not out.failed
+    assert travelled_at_exit == pytest.approx(door_range + c.exit_past, abs=0.06)
+    assert x == pytest.approx(door_range + c.exit_past + c.exit_distance, abs=0.1)

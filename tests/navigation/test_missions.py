@@ -37,10 +37,13 @@ def test_triplets_of_the_high_level_behaviors():
     assert t["traverse_doorway"].start is None and "doorway" not in t["traverse_doorway"].end
     enter = build_behavior(MissionStep("enter_room", ordinal=2, side="left"))
     assert enter.end == ("room",) and "room" not in enter.start
-    assert [s.name for s in enter.stages()] == ["corridor following", "door traversing"]
+    advance = "advancing into the place"
+    assert [s.name for s in enter.stages()] == ["corridor following", "door traversing", advance]
     assert [s.name for s in build_behavior(MissionStep("enter_room", side="right")).stages()] == [
-        "door traversing"
+        "door traversing",
+        advance,
     ]
+    assert [s.name for s in t["get_out_of_room"].stages()] == ["door traversing", advance]
     until_door = build_behavior(MissionStep("follow_corridor", Until("door", 1, "left")))
     assert until_door.stages()[0].stop.description == "until door 1 on the left"
 
@@ -169,3 +172,26 @@ def test_corridor_ends_before_the_commanded_door(floor):
     assert result.status == "failed" and "corridor ended" in result.message
     assert "door 3 on the left" in result.message
     assert pose[0] > 11.0 and clearance > PIONEER_RADIUS
+
+
+def test_advancing_into_the_place_stops_when_recognised_or_after_max_distance():
+    from omnideep.classes import PLACE
+    from omnideep.navigation.command import RobotLimits
+    from omnideep.navigation.missions import AdvanceIntoPlace
+    from omnideep.navigation.perception import Percept
+
+    def percept(x, place):
+        p = np.zeros(len(PLACE))
+        p[PLACE.index(place)] = 1.0
+        return Percept(time=0.0, odometry=np.array([x, 0.0, 0.0]), place=p)
+
+    stage = AdvanceIntoPlace(("room",), 2, 1.5, 0.3, 1.0, RobotLimits())
+    assert stage.step(percept(0.0, "doorway")).command.v > 0
+    assert not stage.step(percept(0.1, "room")).done  # one frame is not enough
+    assert stage.step(percept(0.2, "room")).done
+    stage.reset()
+    stage.step(percept(0.0, "doorway"))
+    assert not stage.step(percept(1.4, "doorway")).done
+    assert stage.step(percept(1.5, "doorway")).done
+    with pytest.raises(ValueError, match="places"):
+        AdvanceIntoPlace(("kitchen",), 2, 1.5, 0.3, 1.0, RobotLimits())

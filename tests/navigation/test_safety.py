@@ -77,3 +77,17 @@ def test_memory_fills_the_blind_disc_from_earlier_frames():
     assert np.all(filled[near] == 0.0)  # the obstacle, now 0.2 m ahead
     assert np.isfinite(filled[np.hypot(x, y) < 0.3]).all()
     assert np.array_equal(filled[np.isfinite(second)], second[np.isfinite(second)])  # seen now wins
+
+
+def test_memory_forgets_cells_not_seen_for_max_age_frames():
+    from omnideep.navigation.perception import FreeSpaceMemory
+
+    memory = FreeSpaceMemory(max_age=3)
+    seen = np.zeros((20, 20), np.float32)
+    blind = np.full((20, 20), np.nan, np.float32)
+    memory.update(seen, 0.05, np.zeros(3))
+    for _ in range(3):
+        assert np.isfinite(memory.update(blind, 0.05, np.zeros(3))).all()  # remembered
+    assert np.isnan(memory.update(blind, 0.05, np.zeros(3))).all()  # 4 frames unseen: forgotten
+    with pytest.raises(ValueError, match="max_age"):
+        FreeSpaceMemory(max_age=0)

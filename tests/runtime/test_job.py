@@ -153,3 +153,26 @@ def test_a_robot_held_against_an_obstacle_stops_and_counts_one_collision():
     )
     assert out.collisions == 1 and out.contact_frames == 4
     assert out.events[-1]["status"] == "stuck" and out.steps < 200
+
+
+def test_localisation_start_lies_where_the_map_is_known():
+    from omnideep.runtime.loop import World, start_pose_random
+    from omnideep.sim.building import generate_building
+
+    b = generate_building(BuildingConfig.tiny(), seed=3, style="office")
+    world = World(b, None, np.random.default_rng(0))
+    wp = np.asarray(b.waypoints, np.float64)
+    x_mid = float(np.median(wp[:, 0]))
+
+    def mapped(xy):  # "the map knows" only the western half
+        return xy[:, 0] < x_mid
+
+    for _ in range(20):
+        assert start_pose_random(world, mapped)[0] < x_mid
+    # A map that knows nothing falls back to any waypoint.
+    assert start_pose_random(world, lambda xy: np.zeros(len(xy), bool)) is not None
+
+
+def test_repository_faults_config_loads(repo_root):
+    config = load_run_config(repo_root / "configs" / "run" / "faults.yaml")
+    assert config.faults["person_at_frame"] >= 0 and config.faults["close_door_at_frame"] >= 0
