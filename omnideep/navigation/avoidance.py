@@ -386,19 +386,22 @@ class ObstacleAvoidance:
             raise ValueError(f"free must be a (H_b, W_b) grid, got shape {f.shape}")
         desired = float(np.clip(desired, -c.max_heading, c.max_heading))
         # Step 1: perceive: the clear run of the swept strip along every candidate heading.
+        def runs_along(headings: np.ndarray) -> np.ndarray:
+            return clear_runs(
+                f,
+                resolution,
+                headings,
+                half_width=half_width,
+                near_half_width=near,
+                taper=c.taper,
+                ignore_within=c.ignore_within,
+                max_range=c.activation_distance,
+                free_threshold=c.free_threshold,
+                min_cells=c.line_cells,
+            )
+
         headings = _candidate_headings(c, desired)
-        runs = clear_runs(
-            f,
-            resolution,
-            headings,
-            half_width=half_width,
-            near_half_width=near,
-            taper=c.taper,
-            ignore_within=c.ignore_within,
-            max_range=c.activation_distance,
-            free_threshold=c.free_threshold,
-            min_cells=c.line_cells,
-        )
+        runs = runs_along(headings)
         wanted = runs[0]  # headings[0] is the desired one
         if wanted >= c.activation_distance:
             self.obstacle = None
@@ -434,20 +437,7 @@ class ObstacleAvoidance:
             # Nothing clear on the latched side: turn in place towards it.
             self.heading = float(self.turn_sign * c.max_heading)
         # Step 3: act: turn towards the clear heading; forward only as the run ahead allows.
-        ahead = float(
-            clear_runs(
-                f,
-                resolution,
-                np.zeros(1),
-                half_width=half_width,
-                near_half_width=near,
-                taper=c.taper,
-                ignore_within=c.ignore_within,
-                max_range=c.activation_distance,
-                free_threshold=c.free_threshold,
-                min_cells=c.line_cells,
-            )[0]
-        )
+        ahead = float(runs_along(np.zeros(1))[0])
         v = (
             0.0
             if ahead < c.stop_distance or abs(self.heading) > c.max_drive_heading
