@@ -115,7 +115,10 @@ def _task_section(task: str, table: dict[str, Any], splits: list[str]) -> str:
     rows = [heading]
     for r in table["rows"]:
         first = next((r[s] for s in splits if s in r), None)
-        rows.append([r["name"], r["kind"], r.get("label_source", "")] + [_cell(task, r.get(s)) for s in splits]
+        labels = r.get("label_source", "")
+        if r.get("train_frames"):
+            labels += f", {r['train_frames']} frames"
+        rows.append([r["name"], r["kind"], labels] + [_cell(task, r.get(s)) for s in splits]
                     + [_ms(first), _size(first)])
     best = table["best"]
     text = [f"### {_TASK_TITLES[task]}", "",
@@ -205,6 +208,11 @@ def render_markdown(summary: dict[str, Any], figures: dict[str, str]) -> str:
         "frames of every sequence of each simulated split (every unseen building counts), every readable "
         "ZInD panorama. Timings are medians of one thread's process CPU time per frame (the machine was "
         "shared; wall-clock medians are in the JSON); the learned figure runs every head at once.",
+        "The benchmark fits every baseline itself, on the first frames of the training buildings "
+        "(the `labels` column gives the label source and the number of training frames, set per entry "
+        "in the config to keep the run within a few CPU hours); the baselines' own pages "
+        "(docs/baselines-*.md) train some of them on more frames and measure them under the thesis's "
+        "protocols, so their figures there differ from these.",
         "",
     ]
     if summary.get("notes"):
@@ -286,15 +294,21 @@ def _figures(summary: dict[str, Any], folder: Path) -> dict[str, Path]:
         rates = (0.0, 0.1, 0.2, 0.3, 0.4)
         fig, axes = plt.subplots(1, len(with_rej), figsize=(4.2 * len(with_rej), 4), squeeze=False)
         for ax, s in zip(axes[0], with_rej, strict=True):
+            # one curve per entry: its score with the lowest AURC on this split
+            best: dict[str, dict[str, Any]] = {}
             for r in rej:
-                if s in r:
-                    errors = [r[s].get(f"error_at_{x:g}") for x in rates]
-                    if all(e is not None for e in errors):
-                        ax.plot([1 - x for x in rates], errors, "-o" if r["kind"] == "learned" else "--s", ms=3,
-                                label=r["name"])
-            ax.set(title=f"risk–coverage, {s}", xlabel="coverage", ylabel="free-space error", yscale="log")
+                if s in r and r[s].get("aurc") is not None:
+                    if r["entry"] not in best or r[s]["aurc"] < best[r["entry"]][s]["aurc"]:
+                        best[r["entry"]] = r
+            for r in best.values():
+                errors = [r[s].get(f"error_at_{x:g}") for x in rates]
+                if all(e is not None for e in errors):
+                    ax.plot([1 - x for x in rates], errors, "-o" if r["kind"] == "learned" else "--s", ms=3,
+                            label=r["name"])
+            ax.set(title=f"{s}: best score per entry", xlabel="coverage", ylabel="free-space error (risk)",
+                   yscale="log")
             ax.invert_xaxis()
-            ax.legend(fontsize=6)
+            ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2)
         save(fig, "risk")
 
     first = sim[0] if sim else None
