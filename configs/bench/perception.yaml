@@ -17,7 +17,7 @@ learned:                      # the label-source study: same network, three labe
     label_source: omnidepth
     description: small CNN, omni-depth labels, 1536 train frames (24 buildings), 6 epochs
   - name: cnn-rangecam
-    checkpoint: runs/label-study/rangecam.ckpt
+    checkpoint: runs/label-study/rangecam.ckpt           # trained with configs/bench/label_study.yaml
     label_source: rangecam
     description: small CNN, range-camera labels, 680 train frames, 5 epochs
   - name: cnn-groundtruth
