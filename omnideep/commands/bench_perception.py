@@ -21,14 +21,16 @@ def configure(sub: argparse._SubParsersAction) -> None:
     """Add ``perception`` and ``report`` to the ``bench`` sub-parsers."""
     p = sub.add_parser(
         "perception", help="learned models vs engineered baselines on test, shift and real ZInD",
-        description=__doc__.splitlines()[0],
+        description="Fit every baseline, export every checkpoint, score both on the splits and the real "
+        "ZInD tour of the config, and write the per-task summary JSON (resumable through --work).",
     )
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help=f"benchmark YAML (default {DEFAULT_CONFIG})")
     p.add_argument("--work", type=Path, default=Path("runs/bench-perception"),
                    help="fitted models, exports and per-split results (resumable; default runs/bench-perception)")
     p.add_argument("--json", type=Path, default=Path("docs/results/benchmark_perception.json"), metavar="OUT",
                    help="the summary (default docs/results/benchmark_perception.json)")
-    r = sub.add_parser("report", help="markdown report with figures from a bench perception JSON")
+    r = sub.add_parser("report", help="markdown report with figures from a bench perception JSON",
+                       description="Render a `bench perception` JSON as markdown with PNG figures beside it.")
     r.add_argument("--results", type=Path, default=Path("docs/results/benchmark_perception.json"),
                    help="the JSON of bench perception")
     r.add_argument("--out", type=Path, default=Path("docs/benchmark.md"), help="markdown file to write")
