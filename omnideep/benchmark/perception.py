@@ -16,7 +16,7 @@ what it changes):
    unseen building counts) and on the converted ZInD tour with that of ``omnideep eval-real
    zind`` -> ``WORK/results/<name>/<split>-<digest>.json``;
 4. gathers the per-task tables (:func:`summarise`): each entry's task metrics per split, its
-   milliseconds per frame (median; wall clock and process CPU time, one thread), its file size,
+   milliseconds per frame (median; wall clock and process CPU time, all threads summed), its file size,
    the best learned and best engineered entry per task and split, the speed-up of learned over
    engineered, and the thesis's figure beside them (:data:`omnideep.benchmark.thesis.THESIS`).
 
@@ -450,7 +450,7 @@ def summarise(results: dict[str, dict[str, Any]], entries: dict[str, dict[str, A
     Returns:
         ``{"tasks": {task: {"metric", "higher_is_better", "thesis", "rows", "best", "speedup"}}}``;
         each row has ``name``, the entry's description, per split its task figures
-        (:func:`task_metrics`) and speed (``ms``, ``cpu_ms``: median per frame, one thread;
+        (:func:`task_metrics`) and speed (``ms``, ``cpu_ms``: median per frame, wall clock and CPU;
         ``size_bytes``). ``best[kind][split]`` names the best row; ``speedup`` is the best
         engineered row's CPU milliseconds over the best learned row's, on the first split.
     """

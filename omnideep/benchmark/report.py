@@ -206,7 +206,8 @@ def render_markdown(summary: dict[str, Any], figures: dict[str, str]) -> str:
         "",
         f"Splits: {', '.join(_SPLIT_TITLES.get(s, s) for s in splits)}; the first {cfg.get('per_sequence', '?')} "
         "frames of every sequence of each simulated split (every unseen building counts), every readable "
-        "ZInD panorama. Timings are medians of one thread's process CPU time per frame (the machine was "
+        "ZInD panorama. Timings are medians of process CPU time per frame (all threads summed, so spreading "
+        "over cores buys nothing; the ONNX model runs on one thread; the machine was "
         "shared; wall-clock medians are in the JSON); the learned figure runs every head at once.",
         "The benchmark fits every baseline itself, on the first frames of the training buildings "
         "(the `labels` column gives the label source and the number of training frames, set per entry "
@@ -365,7 +366,7 @@ def _figures(summary: dict[str, Any], folder: Path) -> dict[str, Path]:
             ax.scatter([], [], marker=m, color="black", label=task)
         for kind, c in colours.items():
             ax.scatter([], [], marker="o", color=c, label=kind)
-        ax.set(xscale="log", xlabel=f"CPU ms per frame, one thread ({first})",
+        ax.set(xscale="log", xlabel=f"CPU ms per frame ({first})",
                ylabel="accuracy (free space: 1 − f)", title="speed vs accuracy")
         ax.legend(fontsize=7, ncol=2)
         save(fig, "speed")
