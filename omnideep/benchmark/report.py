@@ -328,7 +328,7 @@ def _figures(summary: dict[str, Any], folder: Path) -> dict[str, Path]:
 
         cols = min(len(panels), 4)
         rows_n = (len(panels) + cols - 1) // cols
-        fig, axes = plt.subplots(rows_n, cols, figsize=(3.2 * cols, 3.0 * rows_n), squeeze=False)
+        fig, axes = plt.subplots(rows_n, cols, figsize=(3.4 * cols, 3.4 * rows_n), squeeze=False)
         for ax in axes.ravel():
             ax.axis("off")
         for ax, (task, kind, name, m, names) in zip(axes.ravel(), panels, strict=False):
@@ -346,6 +346,7 @@ def _figures(summary: dict[str, Any], folder: Path) -> dict[str, Path]:
             ax.set_title(f"{task}, {kind}\n{name}", fontsize=8)
             ax.set_xlabel("predicted", fontsize=7)
             ax.set_ylabel("true", fontsize=7)
+        fig.tight_layout()
         save(fig, "confusion")
 
     points = []
