@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
+from runtime_helpers import tiny_run_config
 
 from omnideep.classes import DOOR_STATE
-from omnideep.runtime.config import RunConfig
 from omnideep.runtime.faults import FaultConfig, WorldFaults, footprint_distance
 from omnideep.sim.building import BuildingConfig, generate_building
 from omnideep.sim.simulator import RigConfig, Simulator
@@ -92,15 +92,8 @@ def test_a_person_steps_in_front_and_leaves(tiny):
 def test_the_loop_stops_short_of_a_person_in_front_and_reports_it(tmp_path):
     from omnideep.runtime.job import run_job
 
-    config = RunConfig(
-        seed=3,
-        building=BuildingConfig.tiny(),
-        perception="groundtruth",
-        mission="follow the corridor until the end",
-        max_steps=30,
-        localisation_steps=0,
-        particles=300,
-        mcap_image_every=10,
+    config = tiny_run_config(
+        max_steps=30, localisation_steps=0,
         faults={"person_at_frame": 6, "person_distance": 1.0, "person_frames": 12},
     )
     metrics = run_job(config, tmp_path)

@@ -7,24 +7,10 @@ import json
 import numpy as np
 import pytest
 import yaml
+from runtime_helpers import tiny_run_config
 
 from omnideep.runtime.config import RunConfig, load_run_config
 from omnideep.sim.building import BuildingConfig
-
-
-def _tiny(**overrides) -> RunConfig:
-    base = dict(
-        seed=3,
-        building=BuildingConfig.tiny(),
-        perception="groundtruth",
-        mission="follow the corridor until the end",
-        max_steps=40,
-        localisation_steps=12,
-        particles=300,
-        mcap_image_every=10,
-    )
-    base.update(overrides)
-    return RunConfig(**base)
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +18,7 @@ def tiny_run(tmp_path_factory):
     from omnideep.runtime.job import run_job
 
     out = tmp_path_factory.mktemp("run")
-    return out, run_job(_tiny(), out)
+    return out, run_job(tiny_run_config(), out)
 
 
 def test_metrics_have_every_field_the_issue_names(tiny_run):
@@ -66,7 +52,7 @@ def test_nav2_map_and_mcap_load(tiny_run):
 def test_dropped_frames_stop_the_robot(tmp_path):
     from omnideep.runtime.job import run_job
 
-    metrics = run_job(_tiny(max_steps=12, localisation_steps=0, faults={"drop_frames": [4, 5]}), tmp_path)
+    metrics = run_job(tiny_run_config(max_steps=12, localisation_steps=0, faults={"drop_frames": [4, 5]}), tmp_path)
     assert [e["step"] for e in metrics["events"] if e.get("fault") == "dropped_frame"] == [4, 5]
     stops = [e for e in metrics["events"] if e.get("status") == "stopped"]
     assert stops and all(e["step"] in (4, 5) for e in stops)
@@ -102,7 +88,7 @@ def test_start_pose_is_free_and_faces_along_the_corridor():
 def test_odometry_spike_is_reported_and_the_robot_stops(tmp_path):
     from omnideep.runtime.job import run_job
 
-    metrics = run_job(_tiny(max_steps=10, localisation_steps=0, faults={"odometry_spike": 5}), tmp_path)
+    metrics = run_job(tiny_run_config(max_steps=10, localisation_steps=0, faults={"odometry_spike": 5}), tmp_path)
     assert any(e.get("fault") == "odometry_spike" and e["step"] == 5 for e in metrics["events"])
     stops = [e for e in metrics["events"] if e.get("status") == "stopped"]
     assert stops and "odometry" in stops[0]["message"] and stops[0]["step"] in (5, 6)
