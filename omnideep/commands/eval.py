@@ -87,7 +87,7 @@ def evaluate(
 
     from omnideep.data.labelled import LabelledDataset
     from omnideep.evaluation import Scorer
-    from omnideep.export.runtime import PerceptionRuntime, decisions, to_probabilities
+    from omnideep.export.runtime import PerceptionRuntime, decisions
     from omnideep.sim.simulator import RigConfig
 
     dataset = LabelledDataset(data, "groundtruth", max_frames=max_frames, per_sequence=per_sequence)
@@ -111,18 +111,13 @@ def evaluate(
         mc_net = net_from_checkpoint(mc_dropout, camera=rig.camera.to_dict())
         if "freespace" not in mc_net.tasks:
             raise ValueError(f"{mc_dropout}: MC-dropout scores free space, but the network has tasks {mc_net.tasks}")
-    latencies, cpu = [], []
+    timed = TimedModel(runtime)
     total = len(dataset)
     with Progress(transient=True) as progress:
         job = progress.add_task(f"eval {model.name}", total=total)
         for frame, _targets in dataset:
             x, _ = runtime.prepare(frame.omni_rgb)
-            t0, c0 = time.perf_counter(), time.process_time()
-            logits = runtime.logits(x)
-            latencies.append((time.perf_counter() - t0) * 1e3)
-            cpu.append((time.process_time() - c0) * 1e3)
-            probs = to_probabilities(logits)
-            frame_probs = {k: v[0] for k, v in probs.items()}
+            frame_probs = timed.probabilities(x)
             pred = decisions(frame_probs, fuzzy_decision=fuzzy_decision)
             if mc_net is not None:
                 import torch
@@ -136,21 +131,48 @@ def evaluate(
             if region is not None:
                 region.update(frame, frame_probs)
             progress.advance(job)
-    if not latencies:
+    if not timed.wall_ms:
         raise ValueError(f"{data}: no frames to score")
     result = scorer.result()
     if semantic is not None:
         result["semantic_rejection"] = semantic.result()
     if region is not None:
         result["region_rejection"] = region.result()
-    result["latency_ms"] = statistics.median(latencies)
-    result["latency_cpu_ms"] = statistics.median(cpu)
-    result["threads"] = threads
-    result["model"] = {k: v for k, v in runtime.metadata.items() if k != "camera"} | {
-        "path": str(model)
-    }
-    result["data"] = {"path": str(data), "frames": len(latencies)}
+    result |= timed.result_fields(model, threads)
+    result["data"] = {"path": str(data), "frames": len(timed.wall_ms)}
     return result
+
+
+class TimedModel:
+    """Runs an exported model frame by frame, timing each call (wall clock and process CPU).
+
+    Shared by ``omnideep eval`` and ``omnideep eval-real``: :meth:`probabilities` is the
+    timed call, :meth:`result_fields` the ``latency_ms`` (median wall-clock milliseconds per
+    call), ``latency_cpu_ms`` (the same in process CPU time), ``threads`` and ``model`` keys.
+    """
+
+    def __init__(self, runtime: Any) -> None:
+        self.runtime = runtime
+        self.wall_ms: list[float] = []
+        self.cpu_ms: list[float] = []
+
+    def probabilities(self, x: Any) -> dict[str, Any]:
+        """One prepared frame ``x (1, 3, H, W)`` -> probabilities without the batch axis."""
+        from omnideep.export.runtime import to_probabilities
+
+        t0, c0 = time.perf_counter(), time.process_time()
+        logits = self.runtime.logits(x)
+        self.wall_ms.append((time.perf_counter() - t0) * 1e3)
+        self.cpu_ms.append((time.process_time() - c0) * 1e3)
+        return {k: v[0] for k, v in to_probabilities(logits).items()}
+
+    def result_fields(self, model: Path, threads: int) -> dict[str, Any]:
+        return {
+            "latency_ms": statistics.median(self.wall_ms),
+            "latency_cpu_ms": statistics.median(self.cpu_ms),
+            "threads": threads,
+            "model": {k: v for k, v in self.runtime.metadata.items() if k != "camera"} | {"path": str(model)},
+        }
 
 
 class SemanticRejection:

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -106,21 +105,17 @@ def _unique_name(path: Path, taken: dict[str, Any]) -> str:
 
 def score_model(model: Path, frames: list[Any], camera: Any, *, threads: int = 1) -> dict[str, Any]:
     """Score an exported model on converted frames; the keys of ``omnideep eval``."""
-    from omnideep.commands.eval import SemanticRejection
+    from omnideep.commands.eval import SemanticRejection, TimedModel
     from omnideep.evaluation import Scorer
-    from omnideep.export.runtime import PerceptionRuntime, decisions, to_probabilities
+    from omnideep.export.runtime import PerceptionRuntime, decisions
 
     runtime = PerceptionRuntime(model, camera=camera, threads=threads)
     scorer = Scorer(runtime.tasks)  # door visibility is checked on the layout by the converter
     semantic = SemanticRejection() if "semantic" in runtime.tasks else None
-    latencies, cpu = [], []
+    timed = TimedModel(runtime)
     for frame in frames:
         x, _ = runtime.prepare(frame.omni_rgb)
-        t0, c0 = time.perf_counter(), time.process_time()
-        logits = runtime.logits(x)
-        latencies.append((time.perf_counter() - t0) * 1e3)
-        cpu.append((time.process_time() - c0) * 1e3)
-        pred = decisions({k: v[0] for k, v in to_probabilities(logits).items()})
+        pred = decisions(timed.probabilities(x))
         pred.pop("door_state", None)  # ZInD does not annotate door states
         scorer.update(frame, pred)
         if semantic is not None:
@@ -128,13 +123,7 @@ def score_model(model: Path, frames: list[Any], camera: Any, *, threads: int = 1
     result = scorer.result()
     if semantic is not None:
         result["semantic_rejection"] = semantic.result()
-    result["latency_ms"] = statistics.median(latencies)
-    result["latency_cpu_ms"] = statistics.median(cpu)
-    result["threads"] = threads
-    result["model"] = {k: v for k, v in runtime.metadata.items() if k != "camera"} | {
-        "path": str(model)
-    }
-    return result
+    return result | timed.result_fields(model, threads)
 
 
 def score_baseline(path: Path, frames: list[Any], camera: Any) -> dict[str, Any]:
