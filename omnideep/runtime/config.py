@@ -47,6 +47,10 @@ class RunConfig:
         particles: Monte Carlo localisation particles.
         localisation_steps: frames of the global-localisation drive.
         localisation_speed: forward speed of that drive, m/s.
+        localisation_drive: ``path`` (the mission's trajectory driven again from a random
+            point of it, :mod:`omnideep.runtime.path_drive`: the drive stays where the map
+            knows the building) or ``wander`` (straight on with obstacle avoidance, from a
+            random mapped waypoint).
         converged_within: the estimate counts as converged once within this distance of the
             true pose (metres) for ``converged_frames`` frames in a row.
         converged_frames: see ``converged_within``.
@@ -77,6 +81,7 @@ class RunConfig:
     particles: int = 1500
     localisation_steps: int = 150
     localisation_speed: float = 0.35
+    localisation_drive: Literal["path", "wander"] = "path"
     converged_within: float = 0.5
     converged_frames: int = 5
     kidnap_at: int | None = None
@@ -94,6 +99,7 @@ class RunConfig:
                 "map_resolution": self.map_resolution > 0,
                 "particles": self.particles >= 10,
                 "localisation_steps": self.localisation_steps >= 0,
+                "localisation_drive": self.localisation_drive in ("path", "wander"),
                 "threads": self.threads >= 1,
                 "mcap_image_every": self.mcap_image_every >= 1,
             },

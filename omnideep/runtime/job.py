@@ -100,6 +100,7 @@ def run_job(
         start_pose,
         start_pose_random,
     )
+    from omnideep.runtime.path_drive import PathDrive, PathDriveConfig, resample_path
     from omnideep.sim.building import generate_building
     from omnideep.sim.simulator import Simulator
 
@@ -139,9 +140,14 @@ def run_job(
             j, i, inside = spec.cell_of(xy)
             return inside & known_free[j, i]
 
+        drive = None
+        if config.localisation_drive == "path" and len(mission.trajectory) > 1:
+            path = resample_path(np.asarray(mission.trajectory), PathDriveConfig().spacing)
+            drive = PathDrive(path, PathDriveConfig(speed=config.localisation_speed))
+        loc_start = start_pose_random(world, mapped) if drive is None else drive.start(world.rng, mapped)
         loc = localise(
             world, perception, localizer, ObstacleAvoidance(nav.avoidance, nav.limits),
-            start=start_pose_random(world, mapped), rig=config.rig, rate_hz=config.rate_hz,
+            start=loc_start, rig=config.rig, drive=drive, rate_hz=config.rate_hz,
             steps=config.localisation_steps, speed=config.localisation_speed,
             converged_within=config.converged_within, converged_frames=config.converged_frames,
             kidnap_at=config.kidnap_at, mapped=mapped, progress=tick("localisation", config.localisation_steps),
@@ -199,6 +205,7 @@ def run_job(
         "mcl_update_ms": _stats(loc.update_ms),
         "loc_kidnapped": loc.kidnapped,
         "particles": config.particles,
+        "localisation_drive": "path" if drive is not None else "wander",
         "steps": mission.steps,
         "distance_m": mission.distance_m,
         "events": mission.events,

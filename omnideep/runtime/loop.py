@@ -348,9 +348,14 @@ def localise(
     converged_frames: int,
     kidnap_at: int | None = None,
     mapped: Callable[[np.ndarray], np.ndarray] | None = None,
+    drive: Any = None,
     progress: Callable[[int, str], None] | None = None,
 ) -> LocalisationOutcome:
-    """Drive from ``start`` with obstacle avoidance only, localising globally on the map.
+    """Drive from ``start``, localising globally on the map.
+
+    The drive is ``drive`` (a :class:`omnideep.runtime.path_drive.PathDrive` already started
+    at ``start``: the mission's path driven again) or, without one, a wander: straight on
+    at ``speed`` with ``avoidance`` when something is ahead.
 
     The localizer (:class:`omnideep.mapping.mcl.MonteCarloLocalizer`) starts from particles
     uniform over the map's free cells and sees only odometry and the perception's local
@@ -374,7 +379,7 @@ def localise(
     for step in range(steps):
         if kidnap_at is not None and step == kidnap_at:
             # carried away: the true pose jumps, the odometry does not notice
-            pose = start_pose_random(world, mapped)
+            pose = start_pose_random(world, mapped) if drive is None else drive.start(world.rng, mapped)
             estimate_before = odometry.estimate.copy()
             odometry = Odometry(rig.odometry, pose)
             odometry.estimate = estimate_before
@@ -389,9 +394,12 @@ def localise(
         out.travelled_m.append(travelled)
         out.truth.append(pose.copy())
         out.estimates.append(np.asarray(estimate.pose, np.float64).copy())
-        # wander: straight on, obstacle avoidance when something is ahead, stop when blind
+        # the path drive, or a wander: straight on, obstacle avoidance when something is
+        # ahead; stop when blind
         if percept.free is None:
             command = STOP
+        elif drive is not None:
+            command = Command(*drive.command(pose))
         else:
             free = with_laser_obstacles(
                 percept.free, percept.resolution, frame.laser, laser_azimuths(rig.laser),
