@@ -65,6 +65,9 @@ class InverseSensorConfig:
         border: ``"ray"`` (first obstacle along each line of sight) or ``"edge"`` (every
             obstacle cell touching the floor).
         num_rays: lines of sight of the ``"ray"`` border over the full circle.
+        max_range: cells farther than this from the robot (metres) are unknown (None: the
+            whole grid). The bird's-eye free space is reliable near the robot; far away the
+            floor's image shrinks and a few pixels of error move the border by decimetres.
     """
 
     free_threshold: float = 0.5
@@ -73,6 +76,7 @@ class InverseSensorConfig:
     p_occupied: float = 1.0
     border: Literal["ray", "edge"] = "ray"
     num_rays: int = 720
+    max_range: float | None = None
 
     def __post_init__(self) -> None:
         check_fields(
@@ -81,6 +85,7 @@ class InverseSensorConfig:
                 "free_threshold": 0.0 < self.free_threshold < 1.0,
                 "sigma": self.sigma > 0.0,
                 "p_occupied": 0.5 < self.p_occupied <= 1.0,
+                "max_range": self.max_range is None or self.max_range > 0.0,
             },
         )
 
@@ -159,6 +164,8 @@ def inverse_sensor_birdseye(
     valid = np.asarray(valid, dtype=bool)
     if valid.shape != free_prob.shape:
         raise ValueError(f"valid must have free_prob's shape {free_prob.shape}, got {valid.shape}")
+    if config.max_range is not None:
+        valid = valid & (np.hypot(*local_grid_points(free_prob.shape, resolution)) <= config.max_range)
     # Step 1: classify visible cells.
     free = valid & (free_prob >= config.free_threshold)
     obstacle = valid & ~free

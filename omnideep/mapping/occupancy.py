@@ -17,6 +17,7 @@ and ``l`` is clamped to ``[l_min, l_max]`` so a cell can still change its mind.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from omnideep.config import check_fields, config_from_dict
+from omnideep.mapping.inverse_sensor import local_grid_points
 
 __all__ = [
     "GridSpec",
@@ -123,6 +125,12 @@ class OccupancyConfig:
         prior: ``p(m)``, the prior occupancy (0.5: unknown).
         p_min, p_max: the inverse model's probabilities are clipped to this range.
         l_min, l_max: clamp of the cells' log-odds.
+        range_gate: nearest-view fusion (metres; None: plain log-odds, eq. 8.3.2): a cell
+            takes evidence only from views within ``range_gate`` of the nearest range it
+            has been seen from, and a view nearer than that by more than ``range_gate``
+            replaces the cell's evidence. The bird's-eye free space is reliable near the
+            robot and coarse far away (the floor's image shrinks with range); plain
+            log-odds lets many far, wrong views outvote a few near, right ones.
     """
 
     prior: float = 0.5
@@ -130,6 +138,7 @@ class OccupancyConfig:
     p_max: float = 0.97
     l_min: float = -4.0
     l_max: float = 4.0
+    range_gate: float | None = None
 
     def __post_init__(self) -> None:
         check_fields(
@@ -140,6 +149,7 @@ class OccupancyConfig:
                 "p_max": 0.5 < self.p_max < 1.0,
                 "l_min": self.l_min < 0.0,
                 "l_max": self.l_max > 0.0,
+                "range_gate": self.range_gate is None or self.range_gate > 0.0,
             },
         )
 
@@ -189,6 +199,12 @@ def local_to_map(
     return window, np.clip(row, 0, h - 1), np.clip(col, 0, w - 1), inside
 
 
+@functools.lru_cache(maxsize=8)
+def _local_range(size: tuple[int, int], resolution: float) -> np.ndarray:
+    """``(H_b, W_b)`` float32 range of each local cell from the robot, metres."""
+    return np.hypot(*local_grid_points(size, resolution)).astype(np.float32)
+
+
 class OccupancyGrid:
     """A log-odds occupancy grid in the world frame.
 
@@ -208,6 +224,8 @@ class OccupancyGrid:
         self.l0 = float(logit(config.prior))
         self.log_odds = np.full(spec.shape, self.l0, dtype=np.float32)
         self.observed = np.zeros(spec.shape, dtype=bool)
+        #: Nearest range each cell was seen from, metres (``inf``: never); with ``range_gate``.
+        self.nearest = np.full(spec.shape, np.inf, dtype=np.float32) if config.range_gate else None
 
     def update(self, local: np.ndarray, pose: np.ndarray, local_resolution: float) -> None:
         """Fuse one robot-frame local grid taken at ``pose`` (eq. 8.3.2).
@@ -231,8 +249,19 @@ class OccupancyGrid:
         l_local = logit(np.clip(local, cfg.p_min, cfg.p_max)) - self.l0
         l_local[local == 0.5] = 0.0
         delta = np.where(inside, l_local[row, col], 0.0)
-        # Step 2: add and clamp.
         cells = self.log_odds[window]
+        if self.nearest is not None:
+            # Nearest-view fusion: drop evidence from farther than the cell's nearest view
+            # plus the gate; a view nearer than that by more than the gate starts afresh.
+            gate = np.float32(cfg.range_gate)
+            r = _local_range(local.shape, float(local_resolution))[row, col]
+            seen = delta != 0.0
+            nearest = self.nearest[window]
+            closer = seen & (r < nearest - gate)
+            cells = np.where(closer, np.float32(self.l0), cells)
+            delta = np.where(seen & (r <= np.minimum(nearest, r) + gate), delta, 0.0)
+            self.nearest[window] = np.where(seen, np.minimum(nearest, r), nearest)
+        # Step 2: add and clamp.
         self.log_odds[window] = np.clip(cells + delta, cfg.l_min, cfg.l_max)
         self.observed[window] |= delta != 0.0
 

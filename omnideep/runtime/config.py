@@ -44,6 +44,11 @@ class RunConfig:
         birdseye_size: ``(rows, cols)`` of the local bird's-eye grid, cells.
         birdseye_resolution: metres per local cell.
         map_resolution: metres per map cell.
+        map_max_range: the occupancy map takes the bird's-eye free space only this near the
+            robot, metres (None: the whole local grid); see docs/mapping.md.
+        map_range_gate: nearest-view fusion of the occupancy map, metres
+            (:class:`omnideep.mapping.occupancy.OccupancyConfig` ``range_gate``; None: plain
+            log-odds).
         particles: Monte Carlo localisation particles.
         localisation_steps: frames of the global-localisation drive.
         localisation_speed: forward speed of that drive, m/s.
@@ -78,6 +83,8 @@ class RunConfig:
     birdseye_size: tuple[int, int] = (120, 120)
     birdseye_resolution: float = 0.05
     map_resolution: float = 0.05
+    map_max_range: float | None = 1.5
+    map_range_gate: float | None = 0.3
     particles: int = 1500
     localisation_steps: int = 150
     localisation_speed: float = 0.35
@@ -97,6 +104,8 @@ class RunConfig:
                 "max_steps": self.max_steps >= 1,
                 "birdseye_resolution": self.birdseye_resolution > 0,
                 "map_resolution": self.map_resolution > 0,
+                "map_max_range": self.map_max_range is None or self.map_max_range > 0,
+                "map_range_gate": self.map_range_gate is None or self.map_range_gate > 0,
                 "particles": self.particles >= 10,
                 "localisation_steps": self.localisation_steps >= 0,
                 "localisation_drive": self.localisation_drive in ("path", "wander"),

@@ -75,10 +75,12 @@ def run_job(
         behaviors + mapping per frame, median), ``mcl_update_ms`` (median), plus details.
     """
     from omnideep.io import atomic_write_text
+    from omnideep.mapping.inverse_sensor import InverseSensorConfig
     from omnideep.mapping.mcap_log import McapLog
     from omnideep.mapping.mcl import MCLConfig, MonteCarloLocalizer
     from omnideep.mapping.nav2 import write_nav2_map
     from omnideep.mapping.occupancy import (
+        OccupancyConfig,
         OccupancyGrid,
         ground_truth_free,
         map_iou,
@@ -114,7 +116,8 @@ def run_job(
     nav = NavigationConfig()
     arbiter = navigator(config.mission, nav)
     spec = map_spec(building, config.map_resolution)
-    occupancy, laser_map, semantic = OccupancyGrid(spec), OccupancyGrid(spec), SemanticMap(spec)
+    occupancy = OccupancyGrid(spec, OccupancyConfig(range_gate=config.map_range_gate))
+    laser_map, semantic = OccupancyGrid(spec), SemanticMap(spec)
 
     def tick(phase: str, total: int) -> Callable[[int, str], None] | None:
         return None if progress is None else (lambda step, line: progress(phase, step + 1, total, line))
@@ -125,6 +128,7 @@ def run_job(
             world, perception, arbiter, start=start, occupancy=occupancy, laser_map=laser_map,
             semantic=semantic, rig=config.rig, rate_hz=config.rate_hz, max_steps=config.max_steps,
             local_size=config.birdseye_size, log=log, image_every=config.mcap_image_every, faults=config.faults,
+            inverse_sensor=InverseSensorConfig(max_range=config.map_max_range),
             progress=tick("mission", config.max_steps),
         )
         probs = occupancy.probabilities()

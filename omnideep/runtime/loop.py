@@ -36,7 +36,11 @@ import numpy as np
 
 from omnideep.classes import PLACE
 from omnideep.frame import Frame
-from omnideep.mapping.inverse_sensor import inverse_sensor_birdseye, inverse_sensor_laser
+from omnideep.mapping.inverse_sensor import (
+    InverseSensorConfig,
+    inverse_sensor_birdseye,
+    inverse_sensor_laser,
+)
 from omnideep.mapping.occupancy import GridSpec, OccupancyGrid
 from omnideep.mapping.semantic_map import SemanticMap
 from omnideep.navigation.avoidance import with_laser_obstacles
@@ -119,14 +123,16 @@ def start_pose(building: Any, rng: np.random.Generator, place: str = "corridor")
     return np.array([pts[k, 0], pts[k, 1], heading])
 
 
-def local_occupancy(percept: Percept) -> np.ndarray | None:
+def local_occupancy(percept: Percept, config: InverseSensorConfig | None = None) -> np.ndarray | None:
     """The inverse sensor model's local grid of a percept's bird's-eye free space (None for
     a dropped frame)."""
     if percept.free is None:
         return None
     free = np.asarray(percept.free, np.float32)
     valid = np.isfinite(free)
-    return inverse_sensor_birdseye(np.nan_to_num(free, nan=0.0), percept.resolution, valid=valid)
+    return inverse_sensor_birdseye(
+        np.nan_to_num(free, nan=0.0), percept.resolution, valid=valid, config=config or InverseSensorConfig()
+    )
 
 
 @dataclass
@@ -161,6 +167,7 @@ def run_mission(
     image_every: int = 5,
     faults: dict[str, Any] | None = None,
     bumper_frames: int = 10,
+    inverse_sensor: InverseSensorConfig | None = None,
     progress: Callable[[int, str], None] | None = None,
 ) -> MissionOutcome:
     """Drive the mission frame by frame until it finishes or ``max_steps`` frames pass.
@@ -176,6 +183,8 @@ def run_mission(
         arbiter: the mission (:func:`omnideep.navigation.missions.navigator`).
         start: ``(3,)`` true start pose, world frame.
         occupancy, laser_map, semantic: the maps to update (world frame).
+        inverse_sensor: the vision inverse sensor model of the occupancy map's updates (the
+            localisation's local grids use the default, whole-grid one); None: the default.
         rig: the sensor rig (laser geometry for the laser map).
         rate_hz: frames per second of the robot's clock.
         max_steps: frames at most.
@@ -224,7 +233,7 @@ def run_mission(
         t1 = time.perf_counter()
         command, report = arbiter.step(percept, now=t)
         t2 = time.perf_counter()
-        local = local_occupancy(percept)
+        local = local_occupancy(percept, inverse_sensor)
         if local is not None:
             occupancy.update(local, pose, percept.resolution)
         if percept.place is not None:

@@ -121,3 +121,17 @@ def test_laser_model_rejects_bad_beams():
         inverse_sensor_laser(
             np.ones(3), np.array([0.0, 0.2, 0.1]), size=(5, 5), resolution=RES, max_range=8.0
         )
+
+
+def test_birdseye_model_max_range_leaves_far_cells_unknown():
+    free_prob = np.ones((81, 81), np.float32)
+    free_prob[:5, :] = 0.0  # a wall 1.75 m ahead
+    x, y = local_grid_points((81, 81), RES)
+    r = np.hypot(x, y)
+    out = inverse_sensor_birdseye(free_prob, RES, config=InverseSensorConfig(max_range=1.0))
+    np.testing.assert_allclose(out[r > 1.0], 0.5)  # beyond the range: unknown, the wall too
+    np.testing.assert_allclose(out[r <= 1.0], 0.0)  # within it: the floor
+    full = inverse_sensor_birdseye(free_prob, RES)
+    assert full[4, 40] == 1.0  # without the range the wall is the border
+    with pytest.raises(ValueError, match="max_range"):
+        InverseSensorConfig(max_range=0.0)

@@ -149,3 +149,33 @@ def test_free_mask_in_log_odds_matches_the_probabilities():
         np.testing.assert_array_equal(grid.free_mask(threshold), expected)
     with pytest.raises(ValueError, match="threshold"):
         grid.free_mask(1.0)
+
+
+def test_range_gate_lets_a_near_view_override_far_views():
+    """Nearest-view fusion: many far 'free' readings of a cell lose to one near 'occupied'
+    one, and later far readings leave it alone; plain log-odds lets the far ones win."""
+    spec = GridSpec(40, 40, 0.1)
+    target = np.array([2.05, 2.05])  # centre of cell (j, i) = (20, 20)
+    size = (41, 41)  # local grid of 4 m, 0.1 m cells
+
+    def view(distance: float, value: float) -> tuple[np.ndarray, np.ndarray]:
+        local = np.full(size, 0.5)
+        local[20 - round(distance / 0.1), 20] = value  # the cell `distance` ahead
+        return local, np.array([target[0] - distance, target[1], 0.0])
+
+    plain = OccupancyGrid(spec)
+    gated = OccupancyGrid(spec, OccupancyConfig(range_gate=0.3))
+    for grid in (plain, gated):
+        for _ in range(5):
+            grid.update(*view(1.8, 0.2), 0.1)  # far: free
+        grid.update(*view(0.3, 0.9), 0.1)  # near: occupied
+        for _ in range(5):
+            grid.update(*view(1.8, 0.2), 0.1)  # far again: free
+    assert plain.probabilities()[20, 20] < 0.5
+    assert gated.probabilities()[20, 20] == pytest.approx(0.9, abs=1e-5)
+    assert gated.nearest[20, 20] == pytest.approx(0.3, abs=1e-6)
+    # views within the gate of the nearest one still add up
+    gated.update(*view(0.5, 0.9), 0.1)
+    assert gated.probabilities()[20, 20] > 0.98
+    with pytest.raises(ValueError, match="range_gate"):
+        OccupancyConfig(range_gate=-1.0)
