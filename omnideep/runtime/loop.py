@@ -358,6 +358,7 @@ def localise(
     kidnap_at: int | None = None,
     mapped: Callable[[np.ndarray], np.ndarray] | None = None,
     drive: Any = None,
+    kidnap_min_distance: float = 2.0,
     progress: Callable[[int, str], None] | None = None,
 ) -> LocalisationOutcome:
     """Drive from ``start``, localising globally on the map.
@@ -371,8 +372,9 @@ def localise(
     grids. The run has converged after the first frame from which the estimate stays within
     ``converged_within`` metres of the truth for ``converged_frames`` frames; the RMSE is
     over the frames after that. With ``kidnap_at``, the robot is carried to a random free
-    pose at that frame (odometry unaware; among the points ``mapped`` accepts: somewhere the
-    map knows), and the frames it takes to re-converge are kept.
+    pose at that frame, at least ``kidnap_min_distance`` metres away (odometry unaware; a
+    point of the drive's path, or a waypoint ``mapped`` accepts: somewhere the map knows),
+    and the frames it takes to re-converge are kept.
     """
     from omnideep.navigation.command import STOP, Command
 
@@ -387,8 +389,9 @@ def localise(
     kidnap_step = None
     for step in range(steps):
         if kidnap_at is not None and step == kidnap_at:
-            # carried away: the true pose jumps, the odometry does not notice
-            pose = start_pose_random(world, mapped) if drive is None else drive.start(world.rng, mapped)
+            # carried away (at least kidnap_min_distance, the farthest of a few draws
+            # otherwise): the true pose jumps, the odometry does not notice
+            pose = _kidnap_pose(world, pose, mapped, drive, kidnap_min_distance)
             estimate_before = odometry.estimate.copy()
             odometry = Odometry(rig.odometry, pose)
             odometry.estimate = estimate_before
@@ -432,6 +435,27 @@ def localise(
         out.kidnapped = {"step": kidnap_step, "recovered": again is not None,
                          "recovered_after_frames": again}
     return out
+
+
+def _kidnap_pose(
+    world: World, pose: np.ndarray, mapped: Callable[[np.ndarray], np.ndarray] | None, drive: Any,
+    min_distance: float, tries: int = 20,
+) -> np.ndarray:
+    """Where the kidnapper drops the robot: the first of ``tries`` random starts (of the
+    drive, or mapped waypoints) at least ``min_distance`` metres from ``pose``, else the
+    farthest of them; the drive (if any) continues from the chosen one."""
+    best, best_d, state = None, -1.0, None
+    for _ in range(tries):
+        candidate = start_pose_random(world, mapped) if drive is None else drive.start(world.rng, mapped)
+        d = float(np.hypot(*(candidate[:2] - pose[:2])))
+        if d > best_d:
+            best, best_d = candidate, d
+            state = None if drive is None else (drive.index, drive.direction)
+        if d >= min_distance:
+            break
+    if drive is not None:
+        drive.index, drive.direction = state
+    return best
 
 
 def start_pose_random(world: World, mapped: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:

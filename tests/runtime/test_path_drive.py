@@ -70,3 +70,18 @@ def test_path_drive_starts_on_a_point_the_map_accepts():
         start = drive.start(rng, mapped=lambda xy: xy[:, 0] > 4.0)
         assert start[0] > 4.0 and start[1] == 0.0
         assert drive.direction == -1  # the longer way ahead is back along the path
+
+
+def test_the_kidnapper_carries_the_robot_at_least_the_minimum_distance_along_the_path():
+    from types import SimpleNamespace
+
+    from omnideep.runtime.loop import _kidnap_pose
+
+    path = resample_path(np.stack([np.linspace(0, 6, 61), np.zeros(61)], axis=1), 0.25)
+    drive = PathDrive(path)
+    world = SimpleNamespace(rng=np.random.default_rng(3))
+    here = np.array([1.0, 0.0, 0.0])
+    for _ in range(20):
+        pose = _kidnap_pose(world, here, None, drive, min_distance=2.0)
+        assert abs(pose[0] - here[0]) >= 2.0
+        np.testing.assert_allclose(drive.path[drive.index], pose[:2])  # the drive goes on from there
