@@ -44,8 +44,9 @@ class RunConfig:
         birdseye_size: ``(rows, cols)`` of the local bird's-eye grid, cells.
         birdseye_resolution: metres per local cell.
         map_resolution: metres per map cell.
-        map_max_range: the occupancy map takes the bird's-eye free space only this near the
-            robot, metres (None: the whole local grid); see docs/mapping.md.
+        map_max_range: the occupancy map, and the local grids localisation matches against
+            it, take the bird's-eye free space only this near the robot, metres (None: the
+            whole local grid); see docs/mapping.md.
         map_range_gate: nearest-view fusion of the occupancy map, metres
             (:class:`omnideep.mapping.occupancy.OccupancyConfig` ``range_gate``; None: plain
             log-odds).

@@ -122,13 +122,15 @@ def run_job(
     def tick(phase: str, total: int) -> Callable[[int, str], None] | None:
         return None if progress is None else (lambda step, line: progress(phase, step + 1, total, line))
 
+    # The map's and the localisation's view: the bird's-eye free space near the robot only.
+    near = InverseSensorConfig(max_range=config.map_max_range)
     start = start_pose(building, rng)
     with McapLog(out / "run.mcap") as log:
         mission = run_mission(
             world, perception, arbiter, start=start, occupancy=occupancy, laser_map=laser_map,
             semantic=semantic, rig=config.rig, rate_hz=config.rate_hz, max_steps=config.max_steps,
             local_size=config.birdseye_size, log=log, image_every=config.mcap_image_every, faults=config.faults,
-            inverse_sensor=InverseSensorConfig(max_range=config.map_max_range),
+            inverse_sensor=near,
             progress=tick("mission", config.max_steps),
         )
         probs = occupancy.probabilities()
@@ -154,7 +156,7 @@ def run_job(
             start=loc_start, rig=config.rig, drive=drive, rate_hz=config.rate_hz,
             steps=config.localisation_steps, speed=config.localisation_speed,
             converged_within=config.converged_within, converged_frames=config.converged_frames,
-            kidnap_at=config.kidnap_at, mapped=mapped, progress=tick("localisation", config.localisation_steps),
+            kidnap_at=config.kidnap_at, mapped=mapped, inverse_sensor=near, progress=tick("localisation", config.localisation_steps),
         )
         for k, (truth, est) in enumerate(zip(loc.truth, loc.estimates, strict=True)):
             t = (mission.steps + k) / config.rate_hz

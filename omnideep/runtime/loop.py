@@ -183,8 +183,8 @@ def run_mission(
         arbiter: the mission (:func:`omnideep.navigation.missions.navigator`).
         start: ``(3,)`` true start pose, world frame.
         occupancy, laser_map, semantic: the maps to update (world frame).
-        inverse_sensor: the vision inverse sensor model of the occupancy map's updates (the
-            localisation's local grids use the default, whole-grid one); None: the default.
+        inverse_sensor: the vision inverse sensor model of the occupancy map's updates
+            (None: the default, the whole view).
         rig: the sensor rig (laser geometry for the laser map).
         rate_hz: frames per second of the robot's clock.
         max_steps: frames at most.
@@ -359,6 +359,7 @@ def localise(
     mapped: Callable[[np.ndarray], np.ndarray] | None = None,
     drive: Any = None,
     kidnap_min_distance: float = 2.0,
+    inverse_sensor: InverseSensorConfig | None = None,
     progress: Callable[[int, str], None] | None = None,
 ) -> LocalisationOutcome:
     """Drive from ``start``, localising globally on the map.
@@ -374,7 +375,8 @@ def localise(
     over the frames after that. With ``kidnap_at``, the robot is carried to a random free
     pose at that frame, at least ``kidnap_min_distance`` metres away (odometry unaware; a
     point of the drive's path, or a waypoint ``mapped`` accepts: somewhere the map knows),
-    and the frames it takes to re-converge are kept.
+    and the frames it takes to re-converge are kept. ``inverse_sensor`` makes the local grids
+    matched against the map (None: the default model, the whole view).
     """
     from omnideep.navigation.command import STOP, Command
 
@@ -399,7 +401,9 @@ def localise(
         frame = world.render(pose, odo_curr, step * dt, step)
         percept = perception.percept(frame)
         t0 = time.perf_counter()
-        estimate = localizer.update(odo_prev, odo_curr, local_occupancy(percept), percept.resolution)
+        estimate = localizer.update(
+            odo_prev, odo_curr, local_occupancy(percept, inverse_sensor), percept.resolution
+        )
         out.update_ms.append((time.perf_counter() - t0) * 1e3)
         err = float(np.hypot(*(estimate.pose[:2] - pose[:2])))
         out.errors_m.append(err)
