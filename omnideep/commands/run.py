@@ -28,6 +28,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="mission frames at most")
     parser.add_argument("--localisation-steps", type=int, default=None, help="frames of the localisation drive")
     parser.add_argument("--particles", type=int, default=None, help="Monte Carlo localisation particles")
+    parser.add_argument("--localisation-drive", choices=("path", "wander"), default=None,
+                        help="the mission's path driven again (default) or a wander with obstacle avoidance")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         config = load_run_config(
             config_path, mission=args.mission, perception=args.perception, model=args.model, seed=args.seed,
             max_steps=args.max_steps, localisation_steps=args.localisation_steps, particles=args.particles,
+            localisation_drive=args.localisation_drive,
         )
         from omnideep.navigation.language import parse_mission
 

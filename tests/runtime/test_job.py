@@ -33,6 +33,24 @@ def test_metrics_have_every_field_the_issue_names(tiny_run):
     assert metrics["loop_hz"] > 0
 
 
+def test_localisation_drives_the_missions_path_on_mapped_floor(tiny_run):
+    from omnideep.mapping.mcap_log import read_mcap
+
+    out, metrics = tiny_run
+    assert metrics["localisation_drive"] == "path"
+    topics = read_mcap(out / "run.mcap")
+
+    def xy(topic):
+        return np.array([[m["pose"]["position"]["x"], m["pose"]["position"]["y"]] for _, _, m in topics[topic]])
+
+    truth = xy("/localisation/truth")
+    mission = xy("/pose")
+    assert len(truth) == 12
+    # every pose of the drive lies within a pursuit's reach of the mission's path
+    gap = np.hypot(*(truth[:, None, :] - mission[None, :, :]).transpose(2, 0, 1)).min(axis=1)
+    assert gap.max() < 0.5
+
+
 def test_nav2_map_and_mcap_load(tiny_run):
     import cv2
 
