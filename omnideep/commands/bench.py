@@ -1,6 +1,7 @@
-"""``omnideep bench sim|onnx|run|perception|report``: simulator throughput on one core;
-exported-model latency; the main job over many buildings; learned vs engineered perception
-(:mod:`omnideep.commands.bench_perception`) and its report.
+"""``omnideep bench sim|onnx|run|metric|perception|report``: simulator throughput on one core;
+exported-model latency; the main job over many buildings; the calibrated camera model
+against the laser-fitted regression of thesis 8.3.2 (:mod:`omnideep.runtime.metric_study`);
+learned vs engineered perception (:mod:`omnideep.commands.bench_perception`) and its report.
 
 ``onnx MODEL [--threads N ...] [--json OUT]`` times an exported perception model with
 onnxruntime (median ms per frame at 1 and 2 threads by default, :func:`bench_onnx`).
@@ -51,6 +52,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
     runs.add_argument("--perception", choices=("onnx", "groundtruth"), default=None, help="perception source")
     runs.add_argument("--out", type=Path, default=Path("out/bench-run"), help="per-building outputs (default out/bench-run)")
     runs.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the summary as JSON")
+    metric = sub.add_parser(
+        "metric", help="calibrated model vs the laser-fitted image-to-metric regression (thesis 8.3.2)",
+        description="fit the robust regression of border radius to laser range, score it and the calibrated model",
+    )
+    metric.add_argument("--config", type=Path, default=None, help="run config YAML (the rig and model; default configs/run/default.yaml)")
+    metric.add_argument("--fit-frames", type=int, default=50, help="frames to fit on (default 50, the thesis's)")
+    metric.add_argument("--test-frames", type=int, default=50, help="frames to score on (default 50)")
+    metric.add_argument("--fit-seeds", type=int, nargs="+", default=[30000, 30001, 30002, 30003, 30004],
+                        help="buildings to fit on")
+    metric.add_argument("--test-seeds", type=int, nargs="+", default=[31000, 31001, 31002, 31003, 31004],
+                        help="unseen buildings to score on")
+    metric.add_argument("--save", type=Path, default=None, metavar="JSON", help="write the fitted regression here")
+    metric.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the figures as JSON")
     from omnideep.commands import bench_perception
 
     bench_perception.configure(sub)
@@ -243,7 +257,9 @@ def run(args: argparse.Namespace) -> int:
         return _run_onnx(args)
     if args.benchmark == "run":
         return _run_runs(args)
-    if args.benchmark != "sim":  # argparse only offers "sim", "onnx", "run", "perception" and "report"
+    if args.benchmark == "metric":
+        return _run_metric(args)
+    if args.benchmark != "sim":  # argparse offers only "sim", "onnx", "run", "metric", "perception", "report"
         print(f"bench: unknown benchmark {args.benchmark!r}", file=sys.stderr)
         return 2
     try:
@@ -283,6 +299,38 @@ def _run_onnx(args: argparse.Namespace) -> int:
     if args.json is not None:
         from omnideep.io import atomic_write_text
 
+        atomic_write_text(args.json, json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+def _run_metric(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from omnideep.io import atomic_write_text
+    from omnideep.runtime.config import load_run_config
+    from omnideep.runtime.metric_study import metric_study
+
+    default = Path("configs/run/default.yaml")
+    path = args.config if args.config is not None else (default if default.is_file() else None)
+    try:
+        config = load_run_config(path)
+        with Progress(transient=True) as bar:
+            tasks = {"fit": bar.add_task("fit frames", total=args.fit_frames),
+                     "test": bar.add_task("test frames", total=args.test_frames)}
+            result, regression = metric_study(
+                config, fit_seeds=args.fit_seeds, test_seeds=args.test_seeds, fit_frames=args.fit_frames,
+                test_frames=args.test_frames, progress=lambda phase, k, n: bar.update(tasks[phase], completed=k),
+            )
+    except ValueError as e:
+        print(f"bench: {e}", file=sys.stderr)
+        return 2
+    for name in ("calibrated", "regression_errors"):
+        e = result[name]
+        print(f"  {name.replace('_errors', ''):11s} |range error| median {e['median_abs_m']:.3f} m, "
+              f"p75 {e['p75_abs_m']:.3f} m, within 0.1 m {e['within_0.1m']:.1%} ({e['beams']} beams)")
+    if args.save is not None:
+        regression.save(args.save)
+    if args.json is not None:
         atomic_write_text(args.json, json.dumps(result, indent=2) + "\n")
     return 0
 

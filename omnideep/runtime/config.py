@@ -38,6 +38,9 @@ class RunConfig:
             labels: for testing the loop apart from the models).
         model: ONNX file; ``None`` takes :data:`SHIPPED_MODEL`.
         threads: onnxruntime intra-op threads.
+        range_regression: JSON of the laser-fitted image-to-metric regression (thesis 8.3.2,
+            ``omnideep bench metric --save``) to place the ONNX model's free space on the floor
+            instead of the calibrated camera model; None: the calibrated model.
         mission: the mission sentence.
         rate_hz: frame rate of the loop (the simulated robot's clock), Hz.
         max_steps: mission frames at most.
@@ -78,6 +81,7 @@ class RunConfig:
     perception: Literal["onnx", "groundtruth"] = "onnx"
     model: str | None = None
     threads: int = 1
+    range_regression: str | None = None
     mission: str = DEFAULT_MISSION
     rate_hz: float = 5.0
     max_steps: int = 1500

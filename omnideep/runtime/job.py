@@ -45,8 +45,14 @@ def build_perception(config: RunConfig, building: Any) -> Any:
             "or run with perception: groundtruth)"
         )
     runtime = PerceptionRuntime(path, camera=rig.camera, threads=config.threads)
+    regression = None
+    if config.range_regression is not None:
+        from omnideep.mapping.range_regression import RangeRegression
+
+        regression = RangeRegression.load(config.range_regression)
     return OnnxPerception(
-        runtime, rig.camera, rig.camera_height, size=config.birdseye_size, resolution=config.birdseye_resolution
+        runtime, rig.camera, rig.camera_height, size=config.birdseye_size, resolution=config.birdseye_resolution,
+        range_regression=regression,
     )
 
 

@@ -54,6 +54,10 @@ class OnnxPerception:
         camera_height: its viewpoint height, metres.
         size: ``(rows, cols)`` of the bird's-eye grid, cells.
         resolution: metres per bird's-eye cell.
+        range_regression: image-to-metric regression of thesis 8.3.2
+            (:class:`omnideep.mapping.range_regression.RangeRegression`) to use for the
+            bird's-eye grid's radial scale instead of the calibrated camera model; None: the
+            calibrated model.
     """
 
     def __init__(
@@ -64,13 +68,22 @@ class OnnxPerception:
         *,
         size: tuple[int, int] = (120, 120),
         resolution: float = 0.05,
+        range_regression: Any = None,
     ) -> None:
         self.model = model
         self.resolution = float(resolution)
-        map_uv, valid = birdseye_grid(camera, camera_height=camera_height, size=size, resolution=resolution)
-        uv = map_uv.numpy().astype(np.float32)
+        if range_regression is None:
+            map_uv, valid = birdseye_grid(camera, camera_height=camera_height, size=size, resolution=resolution)
+            uv, valid = map_uv.numpy().astype(np.float32), valid.numpy()
+        else:
+            from omnideep.mapping.range_regression import regression_birdseye_grid
+
+            uv, valid = regression_birdseye_grid(
+                range_regression, camera, camera_height=camera_height, size=size, resolution=resolution
+            )
+            uv = uv.astype(np.float32)
         self._map_x, self._map_y = np.ascontiguousarray(uv[..., 0]), np.ascontiguousarray(uv[..., 1])
-        self._valid = valid.numpy().astype(bool)
+        self._valid = np.asarray(valid, dtype=bool)
         self._open = DOOR_STATE.index("open")
         self._closed = DOOR_STATE.index("closed")
         self.last: dict[str, np.ndarray] = {}

@@ -1,0 +1,60 @@
+"""Percepts from network outputs (omnideep.runtime.perception.OnnxPerception)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from omnideep.mapping.range_regression import (
+    RangeRegression,
+    beam_directions,
+    fit_range_regression,
+    floor_pixels,
+)
+from omnideep.runtime.perception import OnnxPerception
+from omnideep.sim.simulator import RigConfig
+
+
+def _floor_disc_model(camera, height: float, radius_m: float):
+    """A fake network: floor logits for the floor within ``radius_m`` of the robot."""
+    centre, _ = beam_directions(camera, height, np.zeros(1))
+    r_px = np.linalg.norm(floor_pixels(camera, height, [radius_m, 0.0])[0] - centre)
+    v, u = np.mgrid[0 : camera.height, 0 : camera.width]
+    floor = np.hypot(u - centre[0], v - centre[1]) < r_px
+    logits = np.stack([np.where(floor, -4.0, 4.0), np.where(floor, 4.0, -4.0)]).astype(np.float32)
+    return lambda rgb: {"freespace": logits[None]}
+
+
+def _frame(camera) -> SimpleNamespace:
+    # the fields of a Frame that OnnxPerception reads
+    return SimpleNamespace(
+        omni_rgb=np.zeros((camera.height, camera.width, 3), np.uint8), time=0.0, odometry=np.zeros(3),
+        laser=np.zeros(181),
+    )
+
+
+def _free_extent(perception, camera) -> float:
+    free = perception.percept(_frame(camera)).free
+    x = ((free.shape[0] - 1) / 2 - np.arange(free.shape[0])) * perception.resolution
+    col = free[:, free.shape[1] // 2]
+    return float(x[(col > 0.5) & (x > 0)].max())
+
+
+def test_birdseye_free_space_from_the_regression_lies_where_its_ranges_say():
+    rig = RigConfig()
+    cam, h = rig.camera, rig.camera_height
+    model = _floor_disc_model(cam, h, 1.5)
+    calibrated = OnnxPerception(model, cam, h, size=(80, 80), resolution=0.05)
+    assert abs(_free_extent(calibrated, cam) - 1.5) <= 0.05
+    # a regression fitted on the calibration agrees with it ...
+    dist = np.linspace(0.4, 3.0, 100)
+    centre, _ = beam_directions(cam, h, np.zeros(1))
+    radii = np.linalg.norm(floor_pixels(cam, h, np.stack([dist, 0 * dist], axis=1)) - centre, axis=1)
+    same = fit_range_regression(radii, dist, degree=5, residual_threshold=0.01)
+    assert abs(_free_extent(OnnxPerception(model, cam, h, size=(80, 80), resolution=0.05, range_regression=same), cam)
+               - 1.5) <= 0.05
+    # ... and one that reads every radius 20 % farther puts the border 20 % farther out
+    far = RangeRegression(coef=tuple(1.2 * np.asarray(same.coef)), r_min=same.r_min, r_max=same.r_max)
+    stretched = OnnxPerception(model, cam, h, size=(80, 80), resolution=0.05, range_regression=far)
+    assert abs(_free_extent(stretched, cam) - 1.8) <= 0.06
