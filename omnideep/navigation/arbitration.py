@@ -28,6 +28,7 @@ Each frame returns the command and a :class:`Report`; finished behaviors are lis
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -42,9 +43,17 @@ from omnideep.navigation.behavior import Stage
 from omnideep.navigation.command import DEFAULT_LIMITS, STOP, Command, RobotLimits
 from omnideep.navigation.perception import FreeSpaceMemory, Percept
 from omnideep.navigation.safety import SafetyConfig, SafetySupervisor
-from omnideep.sim.robot import pose_between, pose_compose
+from omnideep.sim.robot import pose_between, pose_compose, wrap_angle
 
-__all__ = ["ArbiterConfig", "TripletBehavior", "Report", "BehaviorResult", "Arbiter"]
+__all__ = [
+    "ArbiterConfig",
+    "TripletBehavior",
+    "Report",
+    "BehaviorResult",
+    "ProgressMonitor",
+    "BumpMemory",
+    "Arbiter",
+]
 
 Status = Literal[
     "running", "avoiding", "stopped", "verifying", "rejected", "succeeded", "failed", "finished"
@@ -70,6 +79,22 @@ class ArbiterConfig:
             the floor-only view cannot
             (:func:`omnideep.navigation.avoidance.with_laser_obstacles`); the maps still
             use vision only.
+        loop_frames: a behavior fails ("going round in circles") when over its last
+            ``loop_frames`` frames the robot turned more than ``loop_turn`` one way while
+            staying within ``loop_radius`` of where it was (:class:`ProgressMonitor`); the
+            mission goes on with the next behavior instead of running out of frames.
+        loop_turn: radians.
+        loop_radius: metres.
+        stuck_frames: a behavior whose robot stays within ``stuck_radius`` for this many
+            frames is stuck (:class:`ProgressMonitor`): it fails, or, in a stage that only
+            carries the robot on (``stuck_is_done``), that stage ends.
+        stuck_radius: metres.
+        narrow_laser_inflate: the laser's hits are grown by this (instead of 0.08 m) while
+            the stage threads a doorway (``narrow``), metres.
+        bump_frames: a forward command the odometry did not follow (the robot is held
+            against something it does not see: a table top above the laser, beyond where the
+            floor-only view puts it) marks an obstacle just ahead of where the robot stood,
+            for this many frames (:class:`BumpMemory`; 0 turns it off).
     """
 
     place_window: int = 5
@@ -79,6 +104,13 @@ class ArbiterConfig:
     memory: bool = True
     steer_horizon: float = 1.0
     laser_safety: bool = True
+    loop_frames: int = 150
+    loop_turn: float = 4.0 * math.pi
+    loop_radius: float = 1.0
+    stuck_frames: int = 100
+    stuck_radius: float = 0.25
+    bump_frames: int = 150
+    narrow_laser_inflate: float = 0.02
 
     def __post_init__(self) -> None:
         check_fields(
@@ -88,6 +120,13 @@ class ArbiterConfig:
                 "verify_frames": self.verify_frames >= 1,
                 "max_frames": self.max_frames >= 1,
                 "steer_horizon": self.steer_horizon > 0,
+                "loop_frames": self.loop_frames >= 2,
+                "loop_turn": self.loop_turn > 0,
+                "loop_radius": self.loop_radius > 0,
+                "stuck_frames": 2 <= self.stuck_frames <= self.loop_frames,
+                "stuck_radius": self.stuck_radius > 0,
+                "bump_frames": self.bump_frames >= 0,
+                "narrow_laser_inflate": self.narrow_laser_inflate >= 0,
             },
         )
 
@@ -167,6 +206,148 @@ class BehaviorResult:
     frames: int
 
 
+class ProgressMonitor:
+    """Detects a behavior going round in circles: over the last ``frames`` odometry poses
+    the robot turned more than ``turn`` radians one way (the heading changes summed with
+    their signs: turning back and forth in a doorway while obstacle avoidance and door
+    passing take turns is slow progress, not a loop) while every pose stayed within
+    ``radius`` metres of their centroid.
+
+    It also reports a robot **stuck**: every one of the last ``stuck_frames`` poses within
+    ``stuck_radius`` of their centroid (a stage and obstacle avoidance turning the robot
+    back and forth on the spot, e.g. pressed against furniture it does not see).
+
+    Args:
+        frames: the window, frames.
+        turn: total turning that counts as a loop, radians.
+        radius: metres.
+        stuck_frames: frames (at most ``frames``).
+        stuck_radius: metres.
+    """
+
+    def __init__(
+        self,
+        frames: int,
+        turn: float,
+        radius: float,
+        stuck_frames: int = 100,
+        stuck_radius: float = 0.25,
+    ) -> None:
+        if frames < 2 or not turn > 0 or not radius > 0:
+            raise ValueError(
+                f"ProgressMonitor needs frames >= 2, turn > 0, radius > 0; got {frames}, {turn}, {radius}"
+            )
+        if not 2 <= stuck_frames <= frames or not stuck_radius > 0:
+            raise ValueError(
+                f"ProgressMonitor needs 2 <= stuck_frames <= frames and stuck_radius > 0; got "
+                f"{stuck_frames}, {stuck_radius}"
+            )
+        self.frames, self.turn, self.radius = frames, turn, radius
+        self.stuck_frames, self.stuck_radius = stuck_frames, stuck_radius
+        self.reset()
+
+    def reset(self) -> None:
+        self._xy: deque[np.ndarray] = deque(maxlen=self.frames)
+        self._dyaw: deque[float] = deque(maxlen=self.frames - 1)
+        self._yaw: float | None = None
+
+    def update(self, odometry: np.ndarray) -> str | None:
+        """Add a pose; returns why there is no progress, or None."""
+        o = np.asarray(odometry, np.float64)
+        if self._yaw is not None:
+            self._dyaw.append(float(wrap_angle(o[2] - self._yaw)))
+        self._yaw = float(o[2])
+        self._xy.append(o[:2].copy())
+        if len(self._xy) >= self.stuck_frames:
+            recent = np.stack(list(self._xy)[-self.stuck_frames :])
+            spread = float(np.max(np.hypot(*(recent - recent.mean(axis=0)).T)))
+            if spread <= self.stuck_radius:
+                return f"stuck: within {spread:.2f} m for {self.stuck_frames} frames"
+        if len(self._xy) < self.frames:
+            return None
+        turned = abs(float(sum(self._dyaw)))
+        xy = np.stack(self._xy)
+        spread = float(np.max(np.hypot(*(xy - xy.mean(axis=0)).T)))
+        if turned > self.turn and spread <= self.radius:
+            return (
+                f"going round in circles: turned {math.degrees(turned):.0f} deg within {spread:.2f} m "
+                f"in {self.frames} frames"
+            )
+        return None
+
+
+class BumpMemory:
+    """A bumper from odometry: a forward command the odometry did not follow marks an
+    obstacle ahead.
+
+    After a frame commanded at ``v`` (m/s) for ``dt`` seconds, the odometry moving less than
+    ``ratio v dt`` means the robot was held (the simulated robot, like a real one against
+    a table edge, only turns then). The point ``distance`` ahead of the pose it was held
+    at is remembered in the odom frame for ``frames`` frames and marked as an obstacle of
+    radius ``radius`` in every bird's-eye grid the behaviors see, so obstacle avoidance
+    steers round what the perception missed.
+
+    Args:
+        frames: frames a bump is remembered.
+        distance: metres ahead of the robot's centre (its radius and a margin).
+        radius: metres marked around the point.
+        ratio: fraction of the commanded travel below which the robot counts as held.
+        min_speed: commands slower than this are not checked, m/s.
+    """
+
+    def __init__(
+        self,
+        frames: int = 50,
+        distance: float = 0.34,
+        radius: float = 0.15,
+        ratio: float = 0.3,
+        min_speed: float = 0.05,
+    ) -> None:
+        if frames < 1 or not distance > 0 or not radius > 0 or not 0 < ratio < 1:
+            raise ValueError(
+                "BumpMemory needs frames >= 1, distance > 0, radius > 0, 0 < ratio < 1; got "
+                f"{frames}, {distance}, {radius}, {ratio}"
+            )
+        self.frames, self.distance, self.radius = frames, distance, radius
+        self.ratio, self.min_speed = ratio, min_speed
+        self.reset()
+
+    def reset(self) -> None:
+        self.points: list[tuple[np.ndarray, int]] = []  # (odom xy, frame index)
+        self._frame = 0
+        self._last: tuple[np.ndarray, float] | None = None
+
+    def update(self, odometry: np.ndarray, time: float, commanded_v: float | None) -> bool:
+        """This frame's odometry, and the forward speed commanded since the last frame;
+        returns whether the robot was held (a bump is recorded then)."""
+        o = np.asarray(odometry, np.float64)
+        self._frame += 1
+        self.points = [(p, k) for p, k in self.points if self._frame - k < self.frames]
+        held = False
+        if self._last is not None and commanded_v is not None and commanded_v >= self.min_speed:
+            last, last_time = self._last
+            dt = float(time) - last_time
+            moved = math.hypot(*(o[:2] - last[:2]))
+            if dt > 0 and moved < self.ratio * commanded_v * dt:
+                yaw = float(last[2])
+                point = last[:2] + self.distance * np.array([math.cos(yaw), math.sin(yaw)])
+                self.points.append((point, self._frame))
+                held = True
+        self._last = (o.copy(), float(time))
+        return held
+
+    def mark(self, free: np.ndarray, resolution: float, odometry: np.ndarray) -> np.ndarray:
+        """``free`` with the remembered bumps marked as obstacles (a new array when any)."""
+        if not self.points:
+            return free
+        o = np.asarray(odometry, np.float64)
+        pts = np.stack([p for p, _ in self.points])
+        rel = pose_between(o, np.concatenate([pts, np.zeros((len(pts), 1))], axis=1))
+        ranges = np.hypot(rel[:, 0], rel[:, 1])
+        azimuths = np.arctan2(rel[:, 1], rel[:, 0])
+        return with_laser_obstacles(free, resolution, ranges, azimuths, inflate=self.radius)
+
+
 class Arbiter:
     """Runs a mission frame by frame.
 
@@ -203,6 +384,15 @@ class Arbiter:
         self._fix = np.zeros(3)  # odometry correction: corrected = fix (+) raw
         self._last_corrected: np.ndarray | None = None
         self._memory = FreeSpaceMemory() if config.memory else None
+        self.progress = ProgressMonitor(
+            config.loop_frames,
+            config.loop_turn,
+            config.loop_radius,
+            config.stuck_frames,
+            config.stuck_radius,
+        )
+        self.bumps = BumpMemory(config.bump_frames) if config.bump_frames > 0 else None
+        self._last_command: Command | None = None
 
     @property
     def finished(self) -> bool:
@@ -225,6 +415,7 @@ class Arbiter:
             if self._stages is not None and self._stage < len(self._stages)
             else ""
         )
+        self._last_command = command
         return command, Report(
             percept.time, self.index, name, stage, status, message, self.place, command
         )
@@ -237,6 +428,7 @@ class Arbiter:
         self._stages = None
         self._stage = self._frames = self._verify = 0
         self.avoidance.reset()
+        self.progress.reset()
         self.index = (
             len(self.mission)
             if status != "succeeded" and self.config.abort_on_failure
@@ -266,10 +458,26 @@ class Arbiter:
         )
         if percept.place is not None:
             self._places.append(np.asarray(percept.place, np.float64))
+        if self.bumps is not None and reason is None:
+            self.bumps.update(
+                percept.odometry,
+                percept.time,
+                None if self._last_command is None else self._last_command.v,
+            )
         if self.finished:
             return self._report(percept, "finished", "mission finished", STOP)
         if reason is not None:
             return self._report(percept, "stopped", reason, STOP)
+        if self.bumps is not None and percept.free is not None:
+            percept = dataclasses.replace(
+                percept,
+                free=self.bumps.mark(percept.free, percept.resolution, percept.odometry),
+            )
+        threading = (
+            self._stages is not None
+            and self._stage < len(self._stages)
+            and bool(getattr(self._stages[self._stage], "narrow", False))
+        )
         if (
             self.config.laser_safety
             and percept.free is not None
@@ -285,6 +493,9 @@ class Arbiter:
                     percept.laser_azimuth,
                     mount_x=percept.laser_mount_x,
                     max_range=percept.laser_max_range,
+                    # Threading a doorway, the frame's hits are not grown (no overhang
+                    # there): grown, they closed 0.9 m doors to the narrow strip.
+                    inflate=self.config.narrow_laser_inflate if threading else 0.08,
                 ),
             )
         if self._memory is not None and percept.free is not None:
@@ -322,8 +533,25 @@ class Arbiter:
             message = f"{behavior.name!r} ended in {end or 'an unknown place'}, commanded {' or '.join(behavior.end)}"
             self._end("failed", message)
             return self._report(percept, "failed", message, STOP)
-        # Step 3: the stage, with obstacle avoidance above it.
+        # Step 3: the stage, with obstacle avoidance above it (unless the behavior loops).
         stage = self._stages[self._stage]
+        stuck = self.progress.update(percept.odometry)
+        if (
+            stuck is not None
+            and stuck.startswith("stuck")
+            and getattr(stage, "stuck_is_done", False)
+        ):
+            # A stage that only carries the robot on (out of a doorway, into the place) ends
+            # where it got to; the end check decides.
+            self.progress.reset()
+            self._stage += 1
+            if self._stage >= len(self._stages):
+                self._places.clear()
+            return self._report(percept, "running", f"{stage.name}: {stuck}", STOP)
+        if stuck is not None:
+            message = f"{stage.name} failed: {stuck}"
+            self._end("failed", message)
+            return self._report(percept, "failed", message, STOP)
         out = stage.step(percept)
         if out.done:
             if out.failed:

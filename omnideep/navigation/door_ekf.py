@@ -340,6 +340,50 @@ class DoorEKF:
         # odom <- robot <- door: the door's pose in the robot frame is the inverse of the state's pose.
         return pose_compose(o, pose_between(self.state[:3], np.zeros(3)))
 
+    def start_from(
+        self,
+        odometry: np.ndarray,
+        door_in_odom: np.ndarray,
+        width: float,
+        std: tuple[float, float, float, float] = (0.15, 0.15, math.radians(5.0), 0.1),
+    ) -> None:
+        """Start tracking a door known in the odom frame (a door traversed before, remembered
+        by :class:`omnideep.navigation.door_passing.DoorMemory`), without triangulating it.
+
+        Args:
+            odometry: ``(3,)`` odometry pose now.
+            door_in_odom: ``(3,)`` the door frame's pose in the odom frame.
+            width: the door's width, metres.
+            std: standard deviations of ``(x, y, theta, w)`` (metres, radians, metres).
+        """
+        o = np.asarray(odometry, np.float64).reshape(3)
+        door = np.asarray(door_in_odom, np.float64).reshape(3)
+        if not width > 0:
+            raise ValueError(f"DoorEKF.start_from: width must be > 0 m, got {width}")
+        self.state = np.array([*pose_between(door, o), float(width)])
+        self.cov = np.diag(np.square(np.asarray(std, np.float64)))
+        self._odom = o
+        self._views = []
+
+    def predicted_pose(self, odometry: np.ndarray) -> np.ndarray | None:
+        """``(3,)`` the robot's pose in the door frame predicted at ``odometry`` (the mean of
+        the motion model from the last update; the state is not changed), or None before
+        initialisation."""
+        if self.state is None or self._odom is None:
+            return None
+        return pose_compose(
+            self.state[:3], pose_between(self._odom, np.asarray(odometry, np.float64))
+        )
+
+    def predicted_bearings(self, odometry: np.ndarray) -> tuple[float, float] | None:
+        """The post bearings ``(left, right)`` the state predicts at ``odometry``
+        (:meth:`predicted_pose`), or None before initialisation."""
+        pose = self.predicted_pose(odometry)
+        if pose is None or self.state is None:
+            return None
+        h, _ = bearing_model(np.array([*pose, self.state[3]]))
+        return float(h[0]), float(h[1])
+
     def _initialise(self, o: np.ndarray, b: np.ndarray) -> None:
         c = self.config
         self._views.append((o, b))

@@ -21,10 +21,22 @@ The traversal runs in phases (:class:`DoorTraversal`):
 3. **servo**: visual servoing through the opening; the EKF is no longer used at short range;
 4. **exit**: once the posts pass beside the robot (the door's aperture exceeds
    ``exit_aperture``), drop out of view, or the door EKF predicted by odometry puts the
-   robot ``exit_past`` beyond the door line, straight on for ``exit_distance`` by odometry.
+   robot ``exit_past`` beyond the door line, on along the way through (heading hold on
+   odometry) until ``exit_distance`` is driven along it.
 
 A door seen closed (:data:`omnideep.classes.DOOR_STATE` ``closed``) or lost for
-``lost_frames`` frames before the exit ends the traversal with a failure.
+``lost_frames`` frames before the exit ends the traversal with a failure. Once the EKF
+has localised the door, a door not seen (the model's door columns drop out at close range)
+is **held**: the EKF runs its prediction step alone (odometry) and its predicted post
+bearings stand in for the sighting for up to ``hold_frames`` frames; while it is
+localised, the sighting followed is the one nearest the EKF's predicted centre.
+
+**The way back** (:class:`DoorMemory`): every traversal records the door it went through
+(the door frame in the odom frame, from the EKF, else from the robot's pose where it
+crossed the door line); a traversal with ``back=True`` ("get out of the room") starts its
+EKF from that door, turned round (:meth:`DoorEKF.start_from`), instead of taking the most
+probable door in view: from inside a room with several doors, the most probable door is
+often an interior one, into another room.
 """
 
 from __future__ import annotations
@@ -45,7 +57,14 @@ from omnideep.navigation.homing import HomingConfig, homing_control
 from omnideep.navigation.perception import DoorSighting, Percept, door_sightings
 from omnideep.sim.robot import pose_compose, wrap_angle
 
-__all__ = ["DoorPassingConfig", "servo_control", "select_door", "DoorTraversal"]
+__all__ = [
+    "DoorPassingConfig",
+    "DoorMemory",
+    "servo_control",
+    "normal_pursuit",
+    "select_door",
+    "DoorTraversal",
+]
 
 _CLOSED = DOOR_STATE.index("closed")
 
@@ -69,6 +88,16 @@ class DoorPassingConfig:
             while servoing) puts the robot this far beyond the door line, metres (the
             perception may keep reporting a door ahead from inside the doorway).
         lost_frames: frames without the door (before the exit) that end in failure.
+        approach_frames: the approach gives up homing to the door's normal after this many
+            frames and turns to the opening (a goal behind furniture: obstacle avoidance and
+            homing took turns for the rest of the mission).
+        exit_heading: while servoing, the robot must head within this angle of the way
+            through the door (:meth:`DoorTraversal._facing`), else it turns back to it first
+            (the exit conditions count only then), radians.
+        back_lateral: going back through a remembered door, the approach is skipped within
+            this offset from the door's normal, metres.
+        hold_frames: once the EKF has localised the door, frames without the door that its
+            prediction stands in for (before the servo phase) until the traversal fails.
         match_gate: a sighting must lie this close to the door's expected bearing, radians.
         threshold: door-probability threshold of a sighting.
         ekf: the door EKF's noise and gating.
@@ -86,6 +115,10 @@ class DoorPassingConfig:
     exit_distance: float = 1.0
     exit_past: float = 0.3
     lost_frames: int = 5
+    hold_frames: int = 75
+    approach_frames: int = 60
+    back_lateral: float = 0.5
+    exit_heading: float = math.radians(60.0)
     match_gate: float = math.radians(35.0)
     threshold: float = 0.5
     ekf: DoorEKFConfig = field(default_factory=DoorEKFConfig)
@@ -108,6 +141,10 @@ class DoorPassingConfig:
                 "exit_distance": self.exit_distance >= 0,
                 "exit_past": self.exit_past > 0,
                 "lost_frames": self.lost_frames >= 1,
+                "hold_frames": self.hold_frames >= 1,
+                "approach_frames": self.approach_frames >= 1,
+                "back_lateral": self.back_lateral >= 0,
+                "exit_heading": 0 < self.exit_heading <= math.pi,
                 "match_gate": self.match_gate > 0,
                 "threshold": 0 < self.threshold < 1,
             },
@@ -118,6 +155,44 @@ class DoorPassingConfig:
         cls, data: Mapping[str, Any], *, source: str = "door_passing"
     ) -> DoorPassingConfig:
         return config_from_dict(cls, data, source=source)
+
+
+class DoorMemory:
+    """The last door the robot went through, kept across the behaviors of a mission.
+
+    Attributes:
+        door: ``(3,)`` the door frame's pose in the odom frame (origin at the opening's
+            centre, ``x`` along the normal in the direction the robot crossed), or None.
+        width: the door's width, metres, or None.
+    """
+
+    def __init__(self) -> None:
+        self.door: np.ndarray | None = None
+        self.width: float | None = None
+
+    def clear(self) -> None:
+        self.door = self.width = None
+
+    def record(self, door_in_odom: np.ndarray, width: float) -> None:
+        """Remember a door just traversed.
+
+        Args:
+            door_in_odom: ``(3,)`` door frame in the odom frame, ``x`` the direction crossed.
+            width: metres.
+        """
+        d = np.asarray(door_in_odom, np.float64)
+        if d.shape != (3,) or not np.all(np.isfinite(d)):
+            raise ValueError(f"DoorMemory.record: door_in_odom must be a finite (3,) pose, got {d}")
+        if not width > 0:
+            raise ValueError(f"DoorMemory.record: width must be > 0 m, got {width}")
+        self.door, self.width = d.copy(), float(width)
+
+    def way_back(self) -> np.ndarray | None:
+        """The remembered door frame turned round (``x`` pointing back the way the robot
+        came), or None."""
+        if self.door is None:
+            return None
+        return pose_compose(self.door, np.array([0.0, 0.0, math.pi]))
 
 
 def servo_control(
@@ -139,6 +214,32 @@ def servo_control(
         max_error: bisector error at which the forward speed reaches 0, radians.
     """
     e = float(wrap_angle(right + float(wrap_angle(left - right)) / 2.0))
+    return saturate(v0 * max(1.0 - abs(e) / max_error, 0.0), k_servo * e, limits)
+
+
+def normal_pursuit(
+    pose: np.ndarray,
+    v0: float,
+    k_servo: float,
+    limits: RobotLimits = DEFAULT_LIMITS,
+    lookahead: float = 0.8,
+    max_error: float = math.radians(30.0),
+) -> Command:
+    """Steering through a door known only by the EKF (its posts not seen): towards the point
+    on the door's normal ``lookahead`` metres beyond the robot's own ``x``, with the servo's
+    gain and speed law. Near the door line the posts' bisector (:func:`servo_control`) is
+    ill-conditioned (the posts stand beside the robot); the normal is not.
+
+    Args:
+        pose: ``(3,)`` the robot's pose in the door frame (:class:`DoorEKF` state).
+        v0: forward speed when on course, m/s.
+        k_servo: gain on the bearing of the look-ahead point, 1/s.
+        limits: velocity limits.
+        lookahead: metres along the normal.
+        max_error: bearing error at which the forward speed reaches 0, radians.
+    """
+    x, y, theta = (float(a) for a in np.asarray(pose, np.float64)[:3])
+    e = float(wrap_angle(math.atan2(-y, lookahead) - theta))
     return saturate(v0 * max(1.0 - abs(e) / max_error, 0.0), k_servo * e, limits)
 
 
@@ -166,9 +267,17 @@ class DoorTraversal:
             or None for the most probable, nearest open door in view (:func:`select_door`).
         config: parameters.
         limits: velocity limits.
+        memory: where the door traversed is recorded (and, with ``back``, read from).
+        back: go back through the door ``memory`` holds (when it holds one).
     """
 
     name = "door traversing"
+
+    @property
+    def stuck_is_done(self) -> bool:
+        """Whether the arbiter may end this stage where a stuck robot got to: in the exit
+        phase only (the robot is through the door)."""
+        return self.phase == "exit"
 
     @property
     def narrow(self) -> bool:
@@ -181,10 +290,15 @@ class DoorTraversal:
         bearing: float | None = None,
         config: DoorPassingConfig = DoorPassingConfig(),
         limits: RobotLimits = DEFAULT_LIMITS,
+        *,
+        memory: DoorMemory | None = None,
+        back: bool = False,
     ) -> None:
         self.initial_bearing = bearing
         self.config = config
         self.limits = limits
+        self.memory = memory
+        self.back = back
         self.reset()
 
     def reset(self) -> None:
@@ -197,6 +311,21 @@ class DoorTraversal:
         self._goal_x: float | None = None
         self._servo_from: np.ndarray | None = None
         self._servo_range: float | None = None
+        self._started = False
+        self._from_memory = False
+        self._approach_frames = 0
+        self._door_heading: float | None = None
+        self._exit_yaw: float | None = None
+        self.held = False
+
+    def _start(self, odometry: np.ndarray) -> None:
+        """First frame: start the EKF from the remembered door when going back through it."""
+        self._started = True
+        if self.back and self.memory is not None and self.memory.door is not None:
+            way_back = self.memory.way_back()
+            assert way_back is not None and self.memory.width is not None
+            self.ekf.start_from(odometry, way_back, self.memory.width)
+            self._from_memory = True
 
     def _track(self, percept: Percept) -> DoorSighting | None:
         # Step: the expected bearing follows the robot's rotation since the last frame.
@@ -204,6 +333,11 @@ class DoorTraversal:
         if self.expected is not None and self._last_odom is not None:
             self.expected = float(wrap_angle(self.expected - (o[2] - self._last_odom[2])))
         self._last_odom = o
+        if self.ekf.initialized and self.phase != "servo":
+            # Step: a localised door is expected where the EKF predicts it.
+            posts = self.ekf.predicted_bearings(o)
+            if posts is not None:
+                self.expected = DoorSighting(posts[0], posts[1], 1.0).centre
         if percept.door_prob is None:
             return None
         sightings = door_sightings(
@@ -221,43 +355,82 @@ class DoorTraversal:
         """The command for this frame."""
         c = self.config
         o = np.asarray(percept.odometry, np.float64)
+        if not self._started:
+            self._start(o)
         s = self._track(percept)
         if self.phase == "exit":
-            assert self._exit_from is not None
-            if math.hypot(*(o[:2] - self._exit_from[:2])) >= c.exit_distance:
+            # Step: on along the way through (heading hold): obstacle avoidance may turn the
+            # robot while it leaves the doorway, and "straight on" then went back.
+            assert self._exit_from is not None and self._exit_yaw is not None
+            along = np.array([math.cos(self._exit_yaw), math.sin(self._exit_yaw)])
+            if float(np.dot(o[:2] - self._exit_from[:2], along)) >= c.exit_distance:
                 return StageOutput(Command(0.0, 0.0), done=True, message="through the door")
-            return StageOutput(saturate(c.v0, 0.0, self.limits), message="leaving the doorway")
+            error = float(wrap_angle(self._exit_yaw - o[2]))
+            if abs(error) > c.exit_heading:
+                return StageOutput(
+                    saturate(0.0, c.homing.k_gamma * error, self.limits),
+                    message="turning back to the way out of the doorway",
+                )
+            return StageOutput(
+                saturate(c.v0, c.homing.k_gamma * error, self.limits),
+                message="leaving the doorway",
+            )
         if s is not None and s.state == _CLOSED:
             return StageOutput(
                 Command(0.0, 0.0), done=True, failed=True, message="the door is closed"
             )
+        if self.phase == "servo" and not self._facing(o):
+            # Turned away from the door (obstacle avoidance in the doorway): not through it
+            # whatever the posts do; turn back towards it.
+            self._lost = self._lost + 1 if s is None else 0
+            if self._lost >= c.hold_frames:
+                return StageOutput(
+                    Command(0.0, 0.0), done=True, failed=True, message="lost the door"
+                )
+            return StageOutput(
+                saturate(0.0, c.homing.k_gamma * self._door_direction(o), self.limits),
+                message="turning back to the door",
+            )
         if s is None:
             self._lost += 1
             if self.phase == "servo" and self._past_door(o):
-                self._enter_exit(o)
+                self._enter_exit(o, c.exit_past)
                 return StageOutput(saturate(c.v0, 0.0, self.limits), message="past the door line")
-            if self.phase == "servo":
+            if self.phase == "servo" and not self.ekf.initialized:
                 if self._lost >= 2:
                     self._enter_exit(o)
                 return StageOutput(
                     saturate(c.v0, 0.0, self.limits), message="posts out of view: straight on"
                 )
-            if self._lost >= c.lost_frames:
+            held = self.ekf.initialized and self._lost < c.hold_frames
+            if not held and self._lost >= (
+                c.hold_frames if self.ekf.initialized else c.lost_frames
+            ):
                 return StageOutput(
                     Command(0.0, 0.0), done=True, failed=True, message="lost the door"
                 )
-            self.ekf.update(o, None)
-            return StageOutput(Command(0.0, 0.0), message="looking for the door")
-        self._lost = 0
-        state = self.ekf.update(o, (s.left, s.right)) if self.phase != "servo" else None
+            state = self.ekf.update(o, None)  # prediction only (odometry)
+            if not held or state is None:
+                return StageOutput(Command(0.0, 0.0), message="looking for the door")
+            self.held = True
+            predicted = self.ekf.predicted_bearings(o)
+            assert predicted is not None
+            posts = predicted
+        else:
+            self._lost = 0
+            self.held = False
+            self._door_heading = float(wrap_angle(o[2] + s.centre))
+            state = self.ekf.update(o, (s.left, s.right)) if self.phase != "servo" else None
+            posts = (s.left, s.right)
         if self.phase == "servo" and self._past_door(o):
-            self._enter_exit(o)
+            self._enter_exit(o, c.exit_past)
             return StageOutput(saturate(c.v0, 0.0, self.limits), message="past the door line")
-        if self.phase == "servo" and s.aperture >= c.exit_aperture:
+        if self.phase == "servo" and s is not None and s.aperture >= c.exit_aperture:
             self._enter_exit(o)
             return StageOutput(saturate(c.v0, 0.0, self.limits), message="in the doorway")
         if self.phase == "localise":
             if state is None:
+                assert s is not None  # a door is held only once localised
                 if s.aperture >= c.servo_aperture and abs(s.centre) < math.radians(30.0):
                     self.phase = "servo"
                     # No EKF: the door's distance from its aperture and the width prior.
@@ -276,10 +449,16 @@ class DoorTraversal:
                 abs(state[1]) < c.lateral_tolerance
                 and abs(float(wrap_angle(state[2]))) < c.heading_tolerance
             )
-            self.phase = "servo" if aligned else "approach"
+            # Back through the door just come in by, the robot stands inside the room close
+            # to the door, near its normal: within ``back_lateral`` of it, it turns to the
+            # opening and servos (an approach goal there is often behind furniture the
+            # avoidance keeps it from).
+            near = self._from_memory and abs(state[1]) < c.back_lateral
+            self.phase = "servo" if aligned else ("rotate" if near else "approach")
         if self.phase == "approach":
             assert state is not None
-            if abs(state[1]) >= c.lateral_tolerance:
+            self._approach_frames += 1
+            if abs(state[1]) >= c.lateral_tolerance and self._approach_frames <= c.approach_frames:
                 if self._goal_x is None:
                     # Not farther back than the robot already is (a narrow corridor's far wall).
                     self._goal_x = max(-c.align_distance, min(float(state[0]), -0.4))
@@ -290,16 +469,42 @@ class DoorTraversal:
             self.phase = "rotate"  # on the normal: turn to face the opening
         if self.phase == "rotate":
             heading = float(wrap_angle(-state[2])) if state is not None else 0.0
+            if self._from_memory:
+                heading = DoorSighting(posts[0], posts[1], 1.0).centre  # face the opening
             if abs(heading) >= c.heading_tolerance:
                 return StageOutput(
                     saturate(0.0, c.homing.k_gamma * heading, self.limits),
                     message="turning to the door",
                 )
             self.phase = "servo"
+        if self.held and state is not None:
+            return StageOutput(
+                normal_pursuit(state, c.v0, c.k_servo, self.limits),
+                message="traversing the door (held by the EKF)",
+            )
         return StageOutput(
-            servo_control(s.left, s.right, c.v0, c.k_servo, self.limits),
+            servo_control(posts[0], posts[1], c.v0, c.k_servo, self.limits),
             message="traversing the door",
         )
+
+    def _door_direction(self, odometry: np.ndarray) -> float:
+        """The turn to face through the door, radians (robot frame): to the door's normal
+        by the EKF (predicted by odometry) once localised, else to where the robot last saw
+        the door's centre (odom frame); 0 when neither is known."""
+        pose = self.ekf.predicted_pose(odometry) if self.ekf.initialized else None
+        if pose is not None:
+            return float(wrap_angle(-pose[2]))
+        if self._door_heading is None:
+            return 0.0
+        return float(wrap_angle(self._door_heading - float(np.asarray(odometry)[2])))
+
+    def _facing(self, odometry: np.ndarray) -> bool:
+        """Whether the robot faces through the door, within ``exit_heading``
+        (:meth:`_door_direction`). While servoing, the posts dropping out of view or passing
+        beside the robot, or the distance driven, mean the robot is through only then:
+        obstacle avoidance can turn the robot round in the doorway, and "straight on" then
+        led back into the corridor (or the room)."""
+        return abs(self._door_direction(odometry)) <= self.config.exit_heading
 
     def _past_door(self, odometry: np.ndarray) -> bool:
         """Whether the door EKF, predicted by odometry alone while servoing (the posts are
@@ -308,14 +513,30 @@ class DoorTraversal:
         range at the start of servoing (``width_prior / 2 / tan(aperture / 2)``) plus
         ``exit_past``."""
         if not self.ekf.initialized:
-            if self._servo_from is None or self._servo_range is None:
+            if self._servo_from is None or self._servo_range is None or not self._facing(odometry):
                 return False
             travelled = math.hypot(*(np.asarray(odometry)[:2] - self._servo_from[:2]))
             return travelled >= self._servo_range + self.config.exit_past
         pose = self.ekf.update(odometry, None)
         return pose is not None and float(pose[0]) >= self.config.exit_past
 
-    def _enter_exit(self, odometry: np.ndarray) -> None:
-        if self.phase != "exit":
-            self.phase = "exit"
-            self._exit_from = odometry.copy()
+    def _enter_exit(self, odometry: np.ndarray, past: float = 0.0) -> None:
+        """Start the exit, and record the door in the memory: from the EKF (predicted to
+        now) when it localised the door, else where the robot stands, ``past`` metres
+        beyond the door line, heading through it."""
+        if self.phase == "exit":
+            return
+        self.phase = "exit"
+        self._exit_from = odometry.copy()
+        self._exit_yaw = float(wrap_angle(odometry[2] + self._door_direction(odometry)))
+        if self.memory is None:
+            return
+        if self.ekf.initialized:
+            self.ekf.update(odometry, None)
+            door = self.ekf.door_in_odom(odometry)
+            assert door is not None and self.ekf.state is not None
+            self.memory.record(door, float(self.ekf.state[3]))
+        else:
+            x, y, yaw = (float(a) for a in odometry)
+            door = np.array([x - past * math.cos(yaw), y - past * math.sin(yaw), yaw])
+            self.memory.record(door, self.config.ekf.width_prior)

@@ -13,8 +13,10 @@ follow hallway                     open_space           heading hold until a wal
 enter (the N-th) room [on S]       corridor, open_space corridor following until door N on S (when   room
                                    doorway              N is given), door passing towards side S,
                                                         on until the recogniser says room
-get out of the room                room, doorway        door passing (the most probable open door),  corridor, open_space
-                                                        on until it says corridor or open space
+get out of the room                room, doorway        door passing back through the door the       corridor, open_space
+                                                        robot came in by (else the most probable
+                                                        open door), on until it says corridor or
+                                                        open space
 traverse the doorway               anywhere             door passing (the door ahead, else the most  not doorway
                                                         probable open one)
 =================================  ===================  ===========================================  ===================
@@ -41,7 +43,7 @@ from omnideep.navigation.avoidance import AvoidanceConfig
 from omnideep.navigation.behavior import Stage, StageOutput
 from omnideep.navigation.command import Command, RobotLimits, saturate
 from omnideep.navigation.corridor import CorridorConfig, CorridorFollowing
-from omnideep.navigation.door_passing import DoorPassingConfig, DoorTraversal
+from omnideep.navigation.door_passing import DoorMemory, DoorPassingConfig, DoorTraversal
 from omnideep.navigation.perception import Percept
 from omnideep.navigation.safety import SafetyConfig
 from omnideep.navigation.stops import FirstOf, StopCondition, UntilDoor, UntilPlace, UntilWall
@@ -254,6 +256,8 @@ class AdvanceIntoPlace:
     """
 
     name = "advancing into the place"
+    #: The arbiter ends this stage where a stuck robot got to (the end check decides).
+    stuck_is_done = True
 
     def __init__(
         self,
@@ -302,9 +306,18 @@ def _side_bearing(side: Side) -> float | None:
 
 
 def build_behavior(
-    step: MissionStep, config: NavigationConfig = NavigationConfig()
+    step: MissionStep,
+    config: NavigationConfig = NavigationConfig(),
+    memory: DoorMemory | None = None,
 ) -> TripletBehavior:
-    """The triplet behavior of one mission step (see the module's table)."""
+    """The triplet behavior of one mission step (see the module's table).
+
+    Args:
+        step: the step.
+        config: parameters.
+        memory: the door memory the mission's behaviors share: door passing records the door
+            it went through, and "get out of the room" goes back through it.
+    """
     c = config
     name = step.text or step.describe()
 
@@ -354,9 +367,9 @@ def build_behavior(
                 out.append(
                     CorridorFollowing(until, c.corridor, c.limits, end_distance=c.end_distance)
                 )
-                out.append(_DoorAfter(until, c.door, c.limits))
+                out.append(_DoorAfter(until, c.door, c.limits, memory))
             else:
-                out.append(DoorTraversal(_side_bearing(step.side), c.door, c.limits))
+                out.append(DoorTraversal(_side_bearing(step.side), c.door, c.limits, memory=memory))
             out.append(advance(("room",)))
             return out
 
@@ -365,13 +378,20 @@ def build_behavior(
         return TripletBehavior(
             name,
             ("room", "doorway"),
-            lambda: [DoorTraversal(None, c.door, c.limits), advance(("corridor", "open_space"))],
+            lambda: [
+                DoorTraversal(None, c.door, c.limits, memory=memory, back=True),
+                advance(("corridor", "open_space")),
+            ],
             ("corridor", "open_space"),
         )
     return TripletBehavior(
         name,
         None,
-        lambda: [DoorTraversal(0.0, dataclasses.replace(c.door, match_gate=math.pi), c.limits)],
+        lambda: [
+            DoorTraversal(
+                0.0, dataclasses.replace(c.door, match_gate=math.pi), c.limits, memory=memory
+            )
+        ],
         ("room", "corridor", "open_space"),
     )
 
@@ -379,17 +399,23 @@ def build_behavior(
 class _DoorAfter(DoorTraversal):
     """Door passing towards the door an :class:`UntilDoor` condition stopped at."""
 
-    def __init__(self, until: UntilDoor, config: DoorPassingConfig, limits: RobotLimits) -> None:
+    def __init__(
+        self,
+        until: UntilDoor,
+        config: DoorPassingConfig,
+        limits: RobotLimits,
+        memory: DoorMemory | None = None,
+    ) -> None:
         self.until = until
-        super().__init__(None, config, limits)
+        super().__init__(None, config, limits, memory=memory)
 
     def reset(self) -> None:
         super().reset()
-        self._started = False
+        self._handed_over = False
 
     def step(self, percept: Percept) -> StageOutput:
-        if not self._started:
-            self._started = True
+        if not self._handed_over:
+            self._handed_over = True
             self.expected = self.until.bearing
             self.ekf = self.until.ekf  # localised while driving past the door
         return super().step(percept)
@@ -398,8 +424,9 @@ class _DoorAfter(DoorTraversal):
 def build_mission(
     steps: Sequence[MissionStep], config: NavigationConfig = NavigationConfig()
 ) -> list[TripletBehavior]:
-    """The triplet behaviors of a mission."""
-    return [build_behavior(s, config) for s in steps]
+    """The triplet behaviors of a mission (sharing one :class:`DoorMemory`)."""
+    memory = DoorMemory()
+    return [build_behavior(s, config, memory) for s in steps]
 
 
 def navigator(

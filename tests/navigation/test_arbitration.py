@@ -135,3 +135,136 @@ def test_stage_failure_timeout_and_abort():
 def test_triplet_rejects_unknown_places():
     with pytest.raises(ValueError, match="kitchen"):
         TripletBehavior("x", ("kitchen",), lambda: [], None)
+
+
+class Circling:
+    """A stage that never ends (its odometry is scripted by the test)."""
+
+    name = "circling"
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, percept: Percept) -> StageOutput:
+        return StageOutput(Command(0.15, 0.5), message="circling")
+
+
+def test_a_behavior_going_round_in_circles_fails_and_the_mission_goes_on():
+    """A robot circling on a 0.3 m radius (0.5 rad/s) makes no progress: the behavior fails
+    after the monitor's window instead of running out of frames, and the next one starts;
+    driving the same turn rate on a wide arc is progress."""
+    config = ArbiterConfig(loop_frames=150)  # 15 rad turned in the window > 4 pi
+    mission = [
+        TripletBehavior("loop", ("corridor",), lambda: [Circling()], None),
+        TripletBehavior("next", ("corridor",), lambda: [Scripted(frames=3)], None),
+    ]
+    arbiter = Arbiter(mission, config)
+    reports = []
+    for k in range(300):
+        yaw = 0.1 * k  # 0.5 rad/s at 5 Hz
+        odom = [0.3 * np.sin(yaw), 0.3 * (1 - np.cos(yaw)), yaw]
+        reports.append(arbiter.step(frame(0.2 * k, odom=odom))[1])
+        if arbiter.finished:
+            break
+    first = arbiter.results[0]
+    assert first.status == "failed" and "going round in circles" in first.message
+    assert 150 <= first.frames <= 152
+    assert [r.status for r in arbiter.results] == ["failed", "succeeded"]
+    # A 3 m radius at the same turn rate leaves the 1 m disc, and turning back and forth
+    # while creeping on (a doorway threaded slowly) is no loop: no failure in 250 frames.
+    for path in (
+        lambda k: [3 * np.sin(0.1 * k), 3 * (1 - np.cos(0.1 * k)), 0.1 * k],
+        lambda k: [0.008 * k, 0.0, 0.8 * np.sin(0.3 * k)],
+    ):
+        arbiter = Arbiter(mission[:1], config)
+        for k in range(250):
+            arbiter.step(frame(0.2 * k, odom=path(k)))
+        assert not arbiter.results
+    # Turning back and forth on the spot for ``stuck_frames`` frames is stuck.
+    arbiter = Arbiter(mission[:1], config)
+    for k in range(config.stuck_frames + 20):
+        arbiter.step(frame(0.2 * k, odom=[0.0, 0.0, 0.8 * np.sin(0.3 * k)]))
+    (result,) = arbiter.results
+    assert result.status == "failed" and "stuck" in result.message
+    assert result.frames == config.stuck_frames
+
+
+class Carrying(Circling):
+    """A stage that only carries the robot on: the arbiter may end it where it got stuck."""
+
+    name = "carrying"
+    stuck_is_done = True
+
+
+def test_a_stuck_robot_ends_a_carrying_stage_and_the_end_check_decides():
+    arbiter = Arbiter(
+        [TripletBehavior("carry", ("corridor",), lambda: [Carrying()], ("corridor",))]
+    )
+    n = ArbiterConfig().stuck_frames
+    for k in range(n + 10):
+        arbiter.step(frame(0.2 * k, odom=[0.0, 0.0, 0.0]))
+        if arbiter.finished:
+            break
+    (result,) = arbiter.results
+    assert result.status == "succeeded" and n <= result.frames <= n + 5
+
+
+def test_a_forward_command_the_odometry_did_not_follow_marks_an_obstacle_ahead():
+    """Held against something it does not see (all free), the robot's odometry stops while
+    the stage drives on: the next frames see an obstacle just ahead and obstacle avoidance
+    takes over; without the bump memory the stage keeps pushing."""
+
+    def drive(config):
+        arbiter = Arbiter(
+            [TripletBehavior("push", ("corridor",), lambda: [Scripted(frames=50)], None)], config
+        )
+        statuses = []
+        for k in range(8):
+            x = 0.06 * min(k, 3)  # moves 0.06 m per frame, then is held from frame 3 on
+            _, report = arbiter.step(frame(0.2 * k, odom=[x, 0.0, 0.0]))
+            statuses.append(report.status)
+        return arbiter, statuses
+
+    arbiter, statuses = drive(ArbiterConfig())
+    assert statuses[:4] == ["running"] * 4
+    assert "avoiding" in statuses[4:]
+    (point, _), *_ = arbiter.bumps.points
+    np.testing.assert_allclose(point, [0.18 + 0.34, 0.0], atol=1e-9)
+    _, statuses = drive(ArbiterConfig(bump_frames=0))
+    assert statuses == ["running"] * 8
+
+
+class Threading(Scripted):
+    """A stage threading a doorway (``narrow``), driving straight on."""
+
+    narrow = True
+
+
+def test_laser_hits_are_not_grown_while_threading_a_doorway():
+    """Door frames 0.31 m either side of the robot's centre (a 0.62 m passage, the robot's
+    radius 0.26 m): grown by 0.08 m the laser's hits block the narrow strip (0.28 m); while
+    a stage threads the doorway they are grown by only 0.02 m and the robot drives on."""
+    az = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    with np.errstate(divide="ignore"):
+        ranges = np.where(np.abs(np.sin(az)) > 0.05, 0.31 / np.abs(np.sin(az)), 8.0)
+    ranges = np.minimum(ranges, 8.0)
+
+    def status(stage):
+        arbiter = Arbiter([TripletBehavior("thread", ("corridor",), lambda: [stage], None)])
+        reports = []
+        for k in range(3):
+            p = frame(0.2 * k)
+            p = Percept(
+                time=p.time,
+                odometry=p.odometry,
+                free=p.free,
+                place=p.place,
+                laser=ranges,
+                laser_azimuth=az,
+                laser_max_range=8.0,
+            )
+            reports.append(arbiter.step(p)[1].status)
+        return reports[-1]
+
+    assert status(Threading(frames=10)) == "running"
+    assert status(Scripted(frames=10)) == "avoiding"

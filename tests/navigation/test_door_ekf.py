@@ -121,3 +121,21 @@ def test_noise_free_tracks_exactly_and_skips_missing_bearings():
     np.testing.assert_allclose(est, in_door_frame(true), atol=1e-3)
     ekf.reset()
     assert not ekf.initialized and ekf.update(true, None) is None
+
+
+def test_start_from_a_remembered_door_predicts_its_post_bearings():
+    """An EKF started from a door known in the odom frame predicts the posts where they are,
+    and its prediction follows the odometry without changing the state."""
+    door = np.array([*POSTS.mean(axis=0), NORMAL])
+    pose = np.array([2.2, -0.5, 0.4])
+    ekf = DoorEKF()
+    ekf.start_from(pose, door, width=1.0)
+    assert ekf.initialized
+    np.testing.assert_allclose(ekf.pose, in_door_frame(pose), atol=1e-9)
+    np.testing.assert_allclose(ekf.predicted_bearings(pose), bearings(pose), atol=1e-9)
+    moved = np.array([2.6, 0.1, 1.3])
+    before = ekf.state.copy()
+    np.testing.assert_allclose(ekf.predicted_bearings(moved), bearings(moved), atol=1e-9)
+    np.testing.assert_array_equal(ekf.state, before)
+    with pytest.raises(ValueError, match="width"):
+        ekf.start_from(pose, door, width=0.0)

@@ -9,7 +9,12 @@ import pytest
 from synthetic_world import World2D
 
 from omnideep.classes import DOOR_STATE
-from omnideep.navigation.door_passing import DoorTraversal, servo_control
+from omnideep.navigation.door_passing import (
+    DoorMemory,
+    DoorPassingConfig,
+    DoorTraversal,
+    servo_control,
+)
 from omnideep.navigation.perception import Percept, door_sightings, panorama_azimuths
 from omnideep.sim.odometry import OdometryConfig, sample_motion_model_odometry
 from omnideep.sim.robot import PIONEER_RADIUS, unicycle_step, wrap_angle
@@ -152,3 +157,134 @@ def test_traversal_ends_past_the_door_even_if_a_door_stays_in_view():
     assert out is not None and out.done and not out.failed
     assert travelled_at_exit == pytest.approx(door_range + c.exit_past, abs=0.06)
     assert x == pytest.approx(door_range + c.exit_past + c.exit_distance, abs=0.1)
+
+
+def _drive_traversal(world, stage, start, frames=300, blind_door_within=0.0, seed=0):
+    """Run one door-passing stage in ``world`` (noisy odometry, 5 Hz); the door columns
+    drop out within ``blind_door_within`` metres of any door's centre. Returns the last
+    output, the true pose and where the robot's centre crossed each door line (world x or
+    y, keyed by door index)."""
+    rng = np.random.default_rng(seed)
+    true = np.array(start, float)
+    odom = true.copy()
+    out = None
+    path = [true.copy()]
+    for k in range(frames):
+        prob = world.door_columns(true, noise=math.radians(0.5), rng=rng)
+        centres = world.posts.mean(axis=1)
+        if blind_door_within and np.min(np.hypot(*(centres - true[:2]).T)) < blind_door_within:
+            prob = np.zeros_like(prob)
+        percept = Percept(
+            time=0.2 * k,
+            odometry=odom,
+            free=world.birdseye(true),
+            resolution=world.resolution,
+            door_prob=prob,
+            door_azimuth=panorama_azimuths(256),
+        )
+        out = stage.step(percept)
+        if out.done:
+            break
+        prev = true.copy()
+        for _ in range(4):
+            true = unicycle_step(true, out.command.v, out.command.w, 0.05)
+        odom = sample_motion_model_odometry(odom, prev, true, OdometryConfig(), rng)
+        path.append(true.copy())
+    return out, true, np.array(path)
+
+
+def test_door_columns_dropping_out_at_close_range_are_held_by_the_ekf():
+    """The model's door columns vanish within 1.3 m of the door: once localised, the EKF's
+    prediction (odometry only) stands in for them and the robot still goes through the
+    opening; without the hold (``hold_frames=1``) the traversal fails, "lost the door"."""
+    world = wall_with_door(y=2.0)  # posts at (2.5, 2) and (3.5, 2)
+    start = (1.5, 0.6, 0.9)
+    # Localised on the way (as "until a door" hands its EKF over), 0.1 m and 3 deg off.
+    known = np.array([3.1, 1.95, math.pi / 2 + math.radians(3.0)])
+    memory = DoorMemory()
+    stage = DoorTraversal(bearing=None, memory=memory)
+    stage.ekf.start_from(np.array(start), known, 1.0)
+    out, true, path = _drive_traversal(world, stage, start, blind_door_within=1.3)
+    assert out is not None and out.done and not out.failed, out
+    crossing = path[np.argmax(path[:, 1] >= 2.0)]
+    assert path[-1, 1] > 2.5
+    assert 2.5 + PIONEER_RADIUS < crossing[0] < 3.5 - PIONEER_RADIUS
+    # The traversal remembered the door it went through (centre, and the normal it crossed).
+    assert memory.door is not None
+    assert np.hypot(memory.door[0] - 3.0, memory.door[1] - 2.0) < 0.25
+    assert abs(wrap_angle(memory.door[2] - math.pi / 2)) < math.radians(20)
+    strict = DoorTraversal(bearing=None, config=DoorPassingConfig(hold_frames=1))
+    strict.ekf.start_from(np.array(start), known, 1.0)
+    out, _, _ = _drive_traversal(world, strict, start, blind_door_within=1.3)
+    assert out is not None and out.failed and "lost the door" in out.message
+
+
+def room_with_two_doors(res=0.05):
+    """A room (x 0.5..6, y 3.1..7) entered from a corridor (y 1..3) by door A (x 3..4 on its
+    south wall) with a second, interior door B on its east wall (y 4.5..5.5) into another room
+    (x 6.2..10)."""
+    rows, cols = int(8 / res), int(10.5 / res)
+    x = (np.arange(cols) + 0.5) * res
+    y = (np.arange(rows) + 0.5) * res
+    X, Y = np.meshgrid(x, y)
+    free = (
+        ((Y > 1.0) & (Y < 3.0) & (X > 0.2) & (X < 10.3))
+        | ((X > 0.5) & (X < 6.0) & (Y > 3.12) & (Y < 7.0))
+        | ((X > 6.2) & (X < 10.0) & (Y > 3.12) & (Y < 7.0))
+        | ((X > 3.0) & (X < 4.0) & (Y >= 2.9) & (Y <= 3.2))
+        | ((X >= 5.9) & (X <= 6.3) & (Y > 4.5) & (Y < 5.5))
+    )
+    posts = np.array([[[3.0, 3.06], [4.0, 3.06]], [[6.1, 4.5], [6.1, 5.5]]])
+    return World2D(free, res, posts)
+
+
+@pytest.mark.parametrize("back", [True, False])
+def test_going_back_through_the_door_the_robot_came_in_by(back):
+    """Inside a room facing its interior door B (nearer and wider in view), "back" through the
+    remembered door A leaves the room into the corridor; the most probable door in view
+    (no memory) is B, into the next room."""
+    world = room_with_two_doors()
+    memory = DoorMemory()
+    memory.record(np.array([3.5, 3.06, math.pi / 2]), 1.0)  # A, crossed northwards
+    stage = DoorTraversal(bearing=None, memory=memory if back else None, back=back)
+    out, true, path = _drive_traversal(world, stage, (4.8, 4.6, 0.0), frames=400)
+    assert out is not None and out.done and not out.failed, out
+    if back:
+        assert true[1] < 3.0  # in the corridor
+        crossing = path[np.argmax(path[:, 1] < 3.06)]
+        assert 3.0 + PIONEER_RADIUS < crossing[0] < 4.0 - PIONEER_RADIUS
+    else:
+        assert true[0] > 6.1  # through B, in the next room
+
+
+def test_posts_lost_while_turned_away_in_the_doorway_do_not_end_the_traversal():
+    """Servoing head-on without the EKF, the posts drop out of view: straight on and through
+    when the robot still faces the door; turned 90 deg away (obstacle avoidance in the
+    doorway) it turns back towards the door instead of "leaving the doorway" the wrong way."""
+    az = panorama_azimuths(256)
+    prob = np.where(np.abs(az) < math.radians(30.0), 1.0, 0.0)  # 60 deg > servo_aperture
+    nothing = np.zeros(256)
+
+    def run(yaw_after):
+        stage = DoorTraversal(bearing=None)
+        stage.reset()
+        stage.step(Percept(time=0.0, odometry=np.zeros(3), door_prob=prob, door_azimuth=az))
+        assert stage.phase == "servo"
+        outs = [
+            stage.step(
+                Percept(
+                    time=0.2 * k,
+                    odometry=np.array([0.05 * k, 0.0, yaw_after]),
+                    door_prob=nothing,
+                    door_azimuth=az,
+                )
+            )
+            for k in range(1, 4)
+        ]
+        return stage, outs
+
+    stage, outs = run(0.0)
+    assert stage.phase == "exit" and outs[-1].command.v > 0
+    stage, outs = run(math.pi / 2)
+    assert stage.phase == "servo" and not any(o.done for o in outs)
+    assert outs[-1].command.v == 0.0 and outs[-1].command.w < 0  # back towards the door
