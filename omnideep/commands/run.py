@@ -29,7 +29,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--localisation-steps", type=int, default=None, help="frames of the localisation drive")
     parser.add_argument("--particles", type=int, default=None, help="Monte Carlo localisation particles")
     parser.add_argument("--localisation-drive", choices=("path", "wander"), default=None,
-                        help="the mission's path driven again (default) or a wander with obstacle avoidance")
+                        help="the mission's route replayed (default) or a wander with obstacle avoidance")
 
 
 def run(args: argparse.Namespace) -> int:

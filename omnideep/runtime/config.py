@@ -55,11 +55,11 @@ class RunConfig:
             log-odds).
         particles: Monte Carlo localisation particles.
         localisation_steps: frames of the global-localisation drive.
-        localisation_speed: forward speed of that drive, m/s.
-        localisation_drive: ``path`` (the mission's trajectory driven again from a random
-            point of it, :mod:`omnideep.runtime.path_drive`: the drive stays where the map
-            knows the building) or ``wander`` (straight on with obstacle avoidance, from a
-            random mapped waypoint).
+        localisation_speed: forward speed of the ``wander`` drive, m/s.
+        localisation_drive: ``path`` (the mission's trajectory replayed from a random frame
+            of it, :mod:`omnideep.runtime.path_drive`: the drive stays where the map knows
+            the building) or ``wander`` (straight on with obstacle avoidance, from a random
+            mapped waypoint).
         converged_within: the estimate counts as converged once within this distance of the
             true pose (metres) for ``converged_frames`` frames in a row.
         converged_frames: see ``converged_within``.

@@ -108,7 +108,7 @@ def run_job(
         start_pose,
         start_pose_random,
     )
-    from omnideep.runtime.path_drive import PathDrive, PathDriveConfig, resample_path
+    from omnideep.runtime.path_drive import RouteReplay
     from omnideep.sim.building import generate_building
     from omnideep.sim.simulator import Simulator
 
@@ -154,8 +154,7 @@ def run_job(
 
         drive = None
         if config.localisation_drive == "path" and len(mission.trajectory) > 1:
-            path = resample_path(np.asarray(mission.trajectory), PathDriveConfig().spacing)
-            drive = PathDrive(path, PathDriveConfig(speed=config.localisation_speed))
+            drive = RouteReplay(np.asarray(mission.trajectory), config.localisation_steps)
         loc_start = start_pose_random(world, mapped) if drive is None else drive.start(world.rng, mapped)
         loc = localise(
             world, perception, localizer, ObstacleAvoidance(nav.avoidance, nav.limits),

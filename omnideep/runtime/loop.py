@@ -364,9 +364,9 @@ def localise(
 ) -> LocalisationOutcome:
     """Drive from ``start``, localising globally on the map.
 
-    The drive is ``drive`` (a :class:`omnideep.runtime.path_drive.PathDrive` already started
-    at ``start``: the mission's path driven again) or, without one, a wander: straight on
-    at ``speed`` with ``avoidance`` when something is ahead.
+    The drive is ``drive`` (a :class:`omnideep.runtime.path_drive.RouteReplay` already
+    started at ``start``: the mission's route replayed) or, without one, a wander: straight
+    on at ``speed`` with ``avoidance`` when something is ahead.
 
     The localizer (:class:`omnideep.mapping.mcl.MonteCarloLocalizer`) starts from particles
     uniform over the map's free cells and sees only odometry and the perception's local
@@ -393,7 +393,7 @@ def localise(
         if kidnap_at is not None and step == kidnap_at:
             # carried away (at least kidnap_min_distance, the farthest of a few draws
             # otherwise): the true pose jumps, the odometry does not notice
-            pose = _kidnap_pose(world, pose, mapped, drive, kidnap_min_distance)
+            pose = _kidnap_pose(world, pose, mapped, drive, kidnap_min_distance, remaining=steps - step)
             estimate_before = odometry.estimate.copy()
             odometry = Odometry(rig.odometry, pose)
             odometry.estimate = estimate_before
@@ -410,19 +410,19 @@ def localise(
         out.travelled_m.append(travelled)
         out.truth.append(pose.copy())
         out.estimates.append(np.asarray(estimate.pose, np.float64).copy())
-        # the path drive, or a wander: straight on, obstacle avoidance when something is
-        # ahead; stop when blind
-        if percept.free is None:
-            command = STOP
-        elif drive is not None:
-            command = Command(*drive.command(pose))
+        if drive is not None:
+            new_pose = drive.advance()  # the recorded route: the next pose of the mission
         else:
-            free = with_laser_obstacles(
-                percept.free, percept.resolution, frame.laser, laser_azimuths(rig.laser),
-                mount_x=rig.laser.mount_x, max_range=rig.laser.max_range,
-            )
-            command = avoidance.step(free, percept.resolution) or Command(speed, 0.0)
-        new_pose, _ = world.move(pose, command.v, command.w, dt)
+            # a wander: straight on, obstacle avoidance when something is ahead; stop when blind
+            if percept.free is None:
+                command = STOP
+            else:
+                free = with_laser_obstacles(
+                    percept.free, percept.resolution, frame.laser, laser_azimuths(rig.laser),
+                    mount_x=rig.laser.mount_x, max_range=rig.laser.max_range,
+                )
+                command = avoidance.step(free, percept.resolution) or Command(speed, 0.0)
+            new_pose, _ = world.move(pose, command.v, command.w, dt)
         travelled += float(np.hypot(*(new_pose[:2] - pose[:2])))
         pose = new_pose
         odo_prev, odo_curr = odo_curr, odometry.update(pose, world.rng)
@@ -443,22 +443,26 @@ def localise(
 
 def _kidnap_pose(
     world: World, pose: np.ndarray, mapped: Callable[[np.ndarray], np.ndarray] | None, drive: Any,
-    min_distance: float, tries: int = 20,
+    min_distance: float, tries: int = 20, remaining: int | None = None,
 ) -> np.ndarray:
-    """Where the kidnapper drops the robot: the first of ``tries`` random starts (of the
-    drive, or mapped waypoints) at least ``min_distance`` metres from ``pose``, else the
-    farthest of them; the drive (if any) continues from the chosen one."""
+    """Where the kidnapper drops the robot: the first of ``tries`` random starts (frames of
+    the replayed route, leaving ``remaining`` frames if it can, or mapped waypoints) at least
+    ``min_distance`` metres from ``pose``, else the farthest of them; the replay (if any)
+    goes on from the chosen one."""
     best, best_d, state = None, -1.0, None
     for _ in range(tries):
-        candidate = start_pose_random(world, mapped) if drive is None else drive.start(world.rng, mapped)
+        candidate = (
+            start_pose_random(world, mapped) if drive is None
+            else drive.start(world.rng, mapped, remaining=remaining)
+        )
         d = float(np.hypot(*(candidate[:2] - pose[:2])))
         if d > best_d:
             best, best_d = candidate, d
-            state = None if drive is None else (drive.index, drive.direction)
+            state = None if drive is None else drive.index
         if d >= min_distance:
             break
     if drive is not None:
-        drive.index, drive.direction = state
+        drive.index = state
     return best
 
 

@@ -1,87 +1,53 @@
-"""The localisation drive along the mission's path (omnideep.runtime.path_drive)."""
+"""The localisation drive: the mission's route replayed (omnideep.runtime.path_drive)."""
 
 from __future__ import annotations
 
-import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from omnideep.runtime.path_drive import PathDrive, PathDriveConfig, pure_pursuit, resample_path
-from omnideep.sim.robot import unicycle_step
+from omnideep.runtime.path_drive import RouteReplay
 
 
-def test_resample_path_spaces_points_by_arc_length_and_drops_turns_on_the_spot():
-    # an L: 2 m along x, a turn on the spot (repeated position), 1 m along y
-    xs = np.linspace(0.0, 2.0, 9)
-    leg1 = np.stack([xs, np.zeros(9), np.zeros(9)], axis=1)
-    spin = np.array([[2.0, 0.0, a] for a in np.linspace(0.0, math.pi / 2, 5)])
-    ys = np.linspace(0.0, 1.0, 5)
-    leg2 = np.stack([np.full(5, 2.0), ys, np.full(5, math.pi / 2)], axis=1)
-    path = resample_path(np.concatenate([leg1, spin, leg2]), 0.25)
-    assert path.shape == (13, 2)  # 3 m of arc every 0.25 m
-    np.testing.assert_allclose(np.hypot(*np.diff(path, axis=0).T), 0.25, atol=1e-9)
-    np.testing.assert_allclose(path[-1], [2.0, 1.0], atol=1e-9)
+def _route(n: int = 61) -> np.ndarray:
+    x = np.linspace(0.0, 6.0, n)
+    return np.stack([x, np.zeros(n), np.zeros(n)], axis=1)
 
 
-def test_resample_path_of_a_robot_that_never_moved_is_one_point():
-    assert resample_path(np.zeros((5, 3)), 0.25).shape == (1, 2)
+def test_replay_plays_the_recorded_poses_and_holds_the_last():
+    route = _route()
+    replay = RouteReplay(route, steps=5)
+    replay.index = 57
+    poses = np.array([replay.advance() for _ in range(5)])
+    np.testing.assert_allclose(poses, route[[58, 59, 60, 60, 60]])
 
 
-def test_resample_path_rejects_bad_shapes():
-    with pytest.raises(ValueError, match=r"\(T, 2\+\)"):
-        resample_path(np.zeros((4,)), 0.25)
-
-
-def test_pure_pursuit_turns_towards_the_target_and_turns_on_the_spot_when_it_is_behind():
-    cfg = PathDriveConfig()
-    v, w = pure_pursuit(np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.3]), cfg)
-    assert v > 0 and w > 0  # target ahead-left: forward and counter-clockwise
-    v, w = pure_pursuit(np.array([0.0, 0.0, 0.0]), np.array([1.0, -0.3]), cfg)
-    assert v > 0 and w < 0
-    v, w = pure_pursuit(np.array([0.0, 0.0, 0.0]), np.array([-1.0, 0.1]), cfg)
-    assert v == 0.0 and w == pytest.approx(cfg.max_turn_rate)
-
-
-def _drive(drive: PathDrive, pose: np.ndarray, steps: int, dt: float = 0.2) -> np.ndarray:
-    poses = [pose]
-    for _ in range(steps):
-        v, w = drive.command(pose)
-        pose = unicycle_step(pose, v, w, dt)
-        poses.append(pose)
-    return np.asarray(poses)
-
-
-def test_path_drive_follows_a_path_and_comes_back_at_its_end():
-    path = resample_path(np.stack([np.linspace(0, 4, 41), np.zeros(41)], axis=1), 0.25)
-    drive = PathDrive(path)
-    drive.index, drive.direction = 0, 1
-    poses = _drive(drive, np.array([0.0, 0.2, 0.5]), 110)
-    assert np.abs(poses[10:, 1]).max() < 0.35  # stays on the line
-    assert poses[:, 0].max() > 3.7  # reached the far end ...
-    assert poses[-1, 0] < 2.5  # ... and drove back along the path
-
-
-def test_path_drive_starts_on_a_point_the_map_accepts():
-    path = resample_path(np.stack([np.linspace(0, 6, 61), np.zeros(61)], axis=1), 0.25)
-    drive = PathDrive(path)
+def test_start_is_a_mapped_frame_with_the_drive_still_ahead():
+    route = _route()
+    replay = RouteReplay(route, steps=20)
     rng = np.random.default_rng(0)
-    for _ in range(20):
-        start = drive.start(rng, mapped=lambda xy: xy[:, 0] > 4.0)
-        assert start[0] > 4.0 and start[1] == 0.0
-        assert drive.direction == -1  # the longer way ahead is back along the path
+    starts = [replay.start(rng, mapped=lambda xy: xy[:, 0] > 3.0) for _ in range(50)]
+    for pose in starts:
+        assert pose[0] > 3.0
+    assert max(p[0] for p in starts) <= route[60 - 20, 0] + 1e-9  # 20 frames left after it
+    # a route too short for the drive still starts (and then holds its end)
+    assert RouteReplay(route[:3], steps=20).start(rng) is not None
 
 
-def test_the_kidnapper_carries_the_robot_at_least_the_minimum_distance_along_the_path():
-    from types import SimpleNamespace
+def test_replay_rejects_bad_shapes():
+    with pytest.raises(ValueError, match=r"\(T, 3\)"):
+        RouteReplay(np.zeros((4, 2)), steps=5)
 
+
+def test_the_kidnapper_carries_the_robot_at_least_the_minimum_distance_along_the_route():
     from omnideep.runtime.loop import _kidnap_pose
 
-    path = resample_path(np.stack([np.linspace(0, 6, 61), np.zeros(61)], axis=1), 0.25)
-    drive = PathDrive(path)
+    route = _route()
+    replay = RouteReplay(route, steps=10)
     world = SimpleNamespace(rng=np.random.default_rng(3))
     here = np.array([1.0, 0.0, 0.0])
     for _ in range(20):
-        pose = _kidnap_pose(world, here, None, drive, min_distance=2.0)
+        pose = _kidnap_pose(world, here, None, replay, min_distance=2.0, remaining=10)
         assert abs(pose[0] - here[0]) >= 2.0
-        np.testing.assert_allclose(drive.path[drive.index], pose[:2])  # the drive goes on from there
+        np.testing.assert_allclose(replay.trajectory[replay.index], pose)  # the replay goes on from there
