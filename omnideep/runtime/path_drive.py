@@ -4,8 +4,8 @@ Global localisation needs a drive through the part of the building the map knows
 that wanders off the mapped corridor and room has nothing to match its view against. The
 thesis localises on a recorded sequence through a mapped hallway (figure 8.10, 220 frames);
 ours is the mission's trajectory, replayed pose by pose from a random frame of it (the
-robot is driven exactly as it drove then, at the mission's speeds, stops and turns; every
-frame is rendered afresh and the odometry gets fresh noise). The localizer sees none of
+robot is driven exactly along its path, at the mission's speeds and turns, without the
+frames it stood still; every frame is rendered afresh and the odometry gets fresh noise). The localizer sees none of
 this: it gets the odometry and the percepts only.
 
 Steps, as named methods of :class:`RouteReplay`:
@@ -33,7 +33,8 @@ class RouteReplay:
 
     Args:
         trajectory: ``(T, 3)`` poses ``(x, y, yaw)`` of the mission, one per frame (metres,
-            radians), world frame.
+            radians), world frame; frames that moved less than 5 mm and turned less than
+            0.01 rad since the previous one are dropped.
         steps: frames the drive should last (a start leaves that many after it if it can).
     """
 
@@ -43,6 +44,13 @@ class RouteReplay:
             raise ValueError(f"trajectory must be (T, 3) with T >= 1, got shape {trajectory.shape}")
         if steps < 0:
             raise ValueError(f"steps must be >= 0, got {steps}")
+        if len(trajectory) > 1:
+            # frames where the robot stood still are dropped (the end checks' pauses, waits
+            # for the door EKF): a recording triggered by motion, as the filter learns
+            # nothing from a robot at rest (it measures only after moving)
+            step = np.hypot(*np.diff(trajectory[:, :2], axis=0).T)
+            turn = np.abs(np.angle(np.exp(1j * np.diff(trajectory[:, 2]))))
+            trajectory = trajectory[np.concatenate([[True], (step > 0.005) | (turn > 0.01)])]
         self.trajectory = trajectory
         self.steps = int(steps)
         self.index = 0

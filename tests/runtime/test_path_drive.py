@@ -51,3 +51,12 @@ def test_the_kidnapper_carries_the_robot_at_least_the_minimum_distance_along_the
         pose = _kidnap_pose(world, here, None, replay, min_distance=2.0, remaining=10)
         assert abs(pose[0] - here[0]) >= 2.0
         np.testing.assert_allclose(replay.trajectory[replay.index], pose)  # the replay goes on from there
+
+
+def test_replay_drops_the_frames_the_robot_stood_still():
+    route = _route(11)
+    paused = np.concatenate([route[:5], np.repeat(route[5:6], 4, axis=0), route[6:]])
+    turned = paused.copy()
+    turned[6, 2] = 0.5  # turning on the spot (there and back) is motion: two frames kept
+    assert len(RouteReplay(paused, steps=3).trajectory) == 11
+    assert len(RouteReplay(turned, steps=3).trajectory) == 13
