@@ -374,7 +374,7 @@ def localise(
     ``converged_within`` metres of the truth for ``converged_frames`` frames; the RMSE is
     over the frames after that. With ``kidnap_at``, the robot is carried to a random free
     pose at that frame, at least ``kidnap_min_distance`` metres away (odometry unaware; a
-    point of the drive's path, or a waypoint ``mapped`` accepts: somewhere the map knows),
+    frame of the replayed route, or a waypoint ``mapped`` accepts: somewhere the map knows),
     and the frames it takes to re-converge are kept. ``inverse_sensor`` makes the local grids
     matched against the map (None: the default model, the whole view).
     """
