@@ -45,6 +45,7 @@ __all__ = [
     "InverseSensorConfig",
     "LaserInverseConfig",
     "local_grid_points",
+    "local_grid_range",
     "inverse_sensor_birdseye",
     "inverse_sensor_laser",
 ]
@@ -130,6 +131,14 @@ class LaserInverseConfig:
         return config_from_dict(cls, data, source=source)
 
 
+@functools.lru_cache(maxsize=16)
+def local_grid_range(size: tuple[int, int], resolution: float) -> np.ndarray:
+    """``(H_b, W_b)`` read-only range of each local cell centre from the robot, metres (cached)."""
+    r = np.hypot(*local_grid_points(size, resolution))
+    r.setflags(write=False)
+    return r
+
+
 def local_grid_points(size: tuple[int, int], resolution: float) -> tuple[np.ndarray, np.ndarray]:
     """Robot-frame ``x, y`` (metres, each ``(H_b, W_b)``) of the local grid's cell centres."""
     rows, cols = _check_size(size, resolution)
@@ -165,7 +174,7 @@ def inverse_sensor_birdseye(
     if valid.shape != free_prob.shape:
         raise ValueError(f"valid must have free_prob's shape {free_prob.shape}, got {valid.shape}")
     if config.max_range is not None:
-        valid = valid & (np.hypot(*local_grid_points(free_prob.shape, resolution)) <= config.max_range)
+        valid = valid & (local_grid_range(free_prob.shape, float(resolution)) <= config.max_range)
     # Step 1: classify visible cells.
     free = valid & (free_prob >= config.free_threshold)
     obstacle = valid & ~free
@@ -230,8 +239,7 @@ def _rays(size: tuple[int, int], resolution: float, num_rays: int) -> _Rays:
     cell_ray = (
         np.floor((np.arctan2(y, x) + np.pi) / (2.0 * np.pi) * num_rays).astype(np.int64) % num_rays
     )
-    cell_range = np.hypot(x, y)
-    return _Rays(samples, inside, step, cell_ray, cell_range)
+    return _Rays(samples, inside, step, cell_ray, local_grid_range(size, resolution))
 
 
 def inverse_sensor_laser(

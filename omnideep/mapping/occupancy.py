@@ -17,7 +17,6 @@ and ``l`` is clamped to ``[l_min, l_max]`` so a cell can still change its mind.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -26,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from omnideep.config import check_fields, config_from_dict
-from omnideep.mapping.inverse_sensor import local_grid_points
+from omnideep.mapping.inverse_sensor import local_grid_range
 
 __all__ = [
     "GridSpec",
@@ -199,12 +198,6 @@ def local_to_map(
     return window, np.clip(row, 0, h - 1), np.clip(col, 0, w - 1), inside
 
 
-@functools.lru_cache(maxsize=8)
-def _local_range(size: tuple[int, int], resolution: float) -> np.ndarray:
-    """``(H_b, W_b)`` float32 range of each local cell from the robot, metres."""
-    return np.hypot(*local_grid_points(size, resolution)).astype(np.float32)
-
-
 class OccupancyGrid:
     """A log-odds occupancy grid in the world frame.
 
@@ -254,7 +247,7 @@ class OccupancyGrid:
             # Nearest-view fusion: drop evidence from farther than the cell's nearest view
             # plus the gate; a view nearer than that by more than the gate starts afresh.
             gate = np.float32(cfg.range_gate)
-            r = _local_range(local.shape, float(local_resolution))[row, col]
+            r = local_grid_range(local.shape, float(local_resolution))[row, col].astype(np.float32)
             seen = delta != 0.0
             nearest = self.nearest[window]
             closer = seen & (r < nearest - gate)

@@ -32,8 +32,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from omnideep.geometry.frames import omni_camera_to_robot, robot_to_omni_camera
+from omnideep.geometry.frames import omni_camera_to_robot
 from omnideep.io import atomic_write_text
+from omnideep.labels.projection import project_to_omni
 
 __all__ = [
     "RangeRegression",
@@ -104,9 +105,8 @@ class RangeRegression:
 def floor_pixels(camera, camera_height: float, xy: np.ndarray) -> np.ndarray:
     """Omni pixels ``(N, 2)`` of robot-frame floor points ``xy (N, 2)`` (metres), calibrated model."""
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    points = torch.as_tensor(np.concatenate([xy, np.zeros((len(xy), 1))], axis=1), dtype=torch.float64)
-    pixels, _ = camera.project(robot_to_omni_camera(points, camera_height))
-    return pixels.numpy()
+    pixels, _ = project_to_omni(np.concatenate([xy, np.zeros((len(xy), 1))], axis=1), camera, camera_height)
+    return pixels
 
 
 def beam_directions(

@@ -25,6 +25,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from omnideep.sim.robot import wrap_angle
+
 __all__ = ["RouteReplay"]
 
 
@@ -49,7 +51,7 @@ class RouteReplay:
             # for the door EKF): a recording triggered by motion, as the filter learns
             # nothing from a robot at rest (it measures only after moving)
             step = np.hypot(*np.diff(trajectory[:, :2], axis=0).T)
-            turn = np.abs(np.angle(np.exp(1j * np.diff(trajectory[:, 2]))))
+            turn = np.abs(wrap_angle(np.diff(trajectory[:, 2])))
             trajectory = trajectory[np.concatenate([[True], (step > 0.005) | (turn > 0.01)])]
         self.trajectory = trajectory
         self.steps = int(steps)
