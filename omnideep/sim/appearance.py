@@ -19,6 +19,11 @@ table. :func:`shade` turns the hits of a batch of rays into linear RGB radiance:
 5. **floors**: Blinn-Phong highlights of the lights (their reflections on polished floors)
    plus a Fresnel sheen that mirrors the region's mean wall radiance at grazing angles.
 
+Steps 2-4 (irradiance, shadows, ambient) vary over metres, so neighbouring hits on one
+triangle share them: the omni camera's rays come in 8 x 8 pixel tiles, and lighting is
+computed about once per 2 x 2 pixels (:func:`_light_pairs`); albedo and highlights stay per
+hit.
+
 Styles: :data:`TRAIN_STYLES` (``office``, ``lab``, ``school``) and :data:`HELD_OUT_STYLES`
 (``hospital``, ``warehouse``, the shift split). The two groups share no texture family and no
 palette colour (tests/sim/test_appearance.py checks both).
@@ -827,6 +832,7 @@ _SPEC_CUTOFF = 0.6  # n.h below which a highlight is negligible (not evaluated)
 _PANEL_HALF = 0.25  # metres: half size of the light panel area a shadow ray aims at
 _MIN_GLOSS = 0.02  # floors below this gloss get no highlight or sheen
 _SHEEN = 6.0  # mirrored wall radiance at grazing angles, in units of the ambient
+_PAIR_REACH = 0.05  # neighbouring hits this far apart per metre of ray share their lighting
 
 
 @dataclass
@@ -1073,57 +1079,81 @@ def _light(c: _ShadingCache, k: np.ndarray, p: np.ndarray, n: np.ndarray):
     return ndl, d, inv, fall
 
 
-def shade(
-    building: Building,
-    hits: Hits,
-    origins: np.ndarray,
-    directions: np.ndarray,
-    rng: np.random.Generator,
-) -> np.ndarray:
-    """Linear RGB radiance of the surfaces a batch of rays hit.
+def _light_pairs(
+    triangle: np.ndarray | None, p: np.ndarray, t: np.ndarray
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Which hits share the lighting of a neighbour (:func:`shade`'s steps 1-2).
 
-    The first call on a building bakes its shadow maps (one-off, a few hundred ms for a
-    default building); later calls cost a few ms per 50k rays on one core.
+    Rays come in the camera's tile order (:func:`omnideep.sim.omnicam.tile_order`: 8 x 8
+    tiles, row-major inside), so hit ``i + 1`` is mostly the right-hand neighbour of hit
+    ``i`` and hit ``i + 8`` the one below. Each odd hit may read the lighting (irradiance,
+    shadows, ambient) of the hit before it, and each even hit of an odd row of 8 that of
+    the hit 8 before it (so lighting is computed about once per 2 x 2 pixels), where both
+    lie on the same triangle within :data:`_PAIR_REACH` of the ray length apart (plus
+    1 cm). Lighting varies over metres: one pixel's step apart it differs by well under one
+    8-bit level. Highlights and textures stay per hit.
 
     Args:
-        building: the world the rays were cast in (shadow rays go to its
-            :meth:`Building.current_scene`, the scene and thread setting last asked for).
-        hits: :meth:`Scene.cast` of ``origins, directions``.
-        origins: ``(N, 3)`` ray origins, metres.
-        directions: ``(N, 3)`` unit ray directions.
-        rng: draws the point of the light panel a hit outside the baked shadow maps (table
-            tops, seats, shelves) casts its one shadow ray to (soft shadow edges).
+        triangle: ``(m,)`` hit triangles (``None``: no sharing).
+        p: ``(3, m)`` hit points, metres.
+        t: ``(m,)`` ray lengths, metres.
 
     Returns:
-        ``(N, 3)`` float32 linear RGB radiance (a view of planar ``(3, N)`` rows), roughly in
-        [0, 1] (highlights and lit panels exceed 1); misses are black.
+        ``lead`` ``(k,)`` the indices of the hits that are lit, ascending, and ``share``
+        ``(m,)`` each hit's position in ``lead``; ``(None, None)`` where no hit shares.
     """
-    n_rays = len(hits.t)
-    if np.shape(origins) != (n_rays, 3) or np.shape(directions) != (n_rays, 3):
-        raise ValueError(
-            f"shade: need origins and directions of shape ({n_rays}, 3) to match the hits, "
-            f"got {np.shape(origins)} and {np.shape(directions)}"
-        )
-    hit = hits.hit
-    every = bool(hit.all())
-    idx = None if every else np.flatnonzero(hit)
-    if not every and idx.size == 0:
-        return np.zeros((n_rays, 3), np.float32)
+    m = len(t)
+    whole = m - m % 16  # the hits in whole pairs of rows of 8 (the rest are all lit)
+    if triangle is None or whole == 0:
+        return None, None
 
-    def take(a: np.ndarray) -> np.ndarray:
-        return a if every else np.take(a, idx, axis=0)
+    def rows(a: np.ndarray) -> np.ndarray:  # (whole,) -> (whole / 16, 2 rows, 8)
+        return a[:whole].reshape(-1, 2, 8)
 
-    def planar(a: np.ndarray) -> np.ndarray:  # (N, 3) -> (3, m) contiguous rows
-        rows = np.ascontiguousarray(np.asarray(a, np.float32).T)  # free for Scene.cast's hits
-        return rows if every else np.take(rows, idx, axis=1)
+    def close(a: tuple, b: tuple) -> np.ndarray:  # same triangle, near points
+        same = rows(triangle)[a] == rows(triangle)[b]
+        gap = np.zeros(same.shape, np.float32)
+        for k in range(3):
+            d = rows(p[k])[a] - rows(p[k])[b]
+            d *= d
+            gap += d
+        reach = rows(t)[b] * np.float32(_PAIR_REACH)
+        reach += np.float32(0.01)
+        reach *= reach
+        same &= gap < reach
+        return same
 
-    c = _shading_cache(building)
-    tab = c.table
-    p, n = planar(hits.point), planar(hits.normal)  # (3, m)
-    mat = take(hits.material).astype(np.intp)
-    sem = take(hits.semantic)
-    alb = _albedo(tab, mat, p, n)  # (3, m)
+    even, odd = np.s_[..., 0::2], np.s_[..., 1::2]
+    top, below = np.s_[:, 0, 0::2], np.s_[:, 1, 0::2]
+    down = close(top, below)  # even hits of the second row read the one 8 before
+    right = close(even, odd)  # odd hits read the one before
+    source = np.arange(m)  # the hit whose lighting each hit reads
+    src = rows(source)
+    np.copyto(src[below], src[top], where=down)
+    np.copyto(src[odd], src[even], where=right)
+    lit = np.ones(m, bool)
+    np.logical_not(down, out=rows(lit)[below])
+    np.logical_not(right, out=rows(lit)[odd])
+    lead = np.flatnonzero(lit)
+    if len(lead) == m:
+        return None, None
+    rank = np.empty(m, np.intp)
+    rank[lead] = np.arange(len(lead))
+    return lead, np.take(rank, source)
 
+
+def _lighting(
+    building: Building,
+    c: _ShadingCache,
+    p: np.ndarray,
+    n: np.ndarray,
+    mat: np.ndarray,
+    sem: np.ndarray,
+    rng: np.random.Generator,
+):
+    """Irradiance of hits (``p``, ``n``: (3, m) rows; ``mat``, ``sem``: (m,)), shadows and
+    ambient included (:func:`shade`'s steps 1-2): ``light`` (m,), the two lights ``k0, k1``
+    (m,) and their shadowed contributions ``c0, c1`` (m,), and the ``ambient`` (m,)."""
     # 1. the map cell the surface faces: its region's ambient and two nearest lights
     rows, cols = c.shape
     inv_res = np.float32(1.0 / c.resolution)
@@ -1223,32 +1253,120 @@ def shade(
     light += c0
     c1v = c1 * v1
     light += c1v
+    return light, k0, k1, c0, c1v, ambient
+
+
+def shade(
+    building: Building,
+    hits: Hits,
+    origins: np.ndarray,
+    directions: np.ndarray,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Linear RGB radiance of the surfaces a batch of rays hit.
+
+    The first call on a building bakes its shadow maps (one-off, a few hundred ms for a
+    default building); later calls cost a few ms per 50k rays on one core. Hits that come
+    with their triangles (``hits.triangle``, as :meth:`Scene.cast` gives them) in a camera's
+    tile order share their lighting within 2 x 2 pixel squares (:func:`_light_pairs`);
+    without triangles every hit is lit on its own.
+
+    Args:
+        building: the world the rays were cast in (shadow rays go to its
+            :meth:`Building.current_scene`, the scene and thread setting last asked for).
+        hits: :meth:`Scene.cast` of ``origins, directions``.
+        origins: ``(N, 3)`` ray origins, metres.
+        directions: ``(N, 3)`` unit ray directions.
+        rng: draws the point of the light panel a hit outside the baked shadow maps (table
+            tops, seats, shelves) casts its one shadow ray to (soft shadow edges).
+
+    Returns:
+        ``(N, 3)`` float32 linear RGB radiance (a view of planar ``(3, N)`` rows), roughly in
+        [0, 1] (highlights and lit panels exceed 1); misses are black.
+    """
+    n_rays = len(hits.t)
+    if np.shape(origins) != (n_rays, 3) or np.shape(directions) != (n_rays, 3):
+        raise ValueError(
+            f"shade: need origins and directions of shape ({n_rays}, 3) to match the hits, "
+            f"got {np.shape(origins)} and {np.shape(directions)}"
+        )
+    hit = hits.hit
+    every = bool(hit.all())
+    idx = None if every else np.flatnonzero(hit)
+    if not every and idx.size == 0:
+        return np.zeros((n_rays, 3), np.float32)
+
+    def take(a: np.ndarray) -> np.ndarray:
+        return a if every else np.take(a, idx, axis=0)
+
+    def planar(a: np.ndarray) -> np.ndarray:  # (N, 3) -> (3, m) contiguous rows
+        rows = np.ascontiguousarray(np.asarray(a, np.float32).T)  # free for Scene.cast's hits
+        return rows if every else np.take(rows, idx, axis=1)
+
+    c = _shading_cache(building)
+    tab = c.table
+    p, n = planar(hits.point), planar(hits.normal)  # (3, m)
+    mat = take(hits.material).astype(np.intp)
+    sem = take(hits.semantic)
+    alb = _albedo(tab, mat, p, n)  # (3, m)
+    # 1-2. lighting: irradiance, shadows and ambient, shared by neighbouring hits on one
+    #      triangle (_light_pairs)
+    triangle = None if hits.triangle is None else take(hits.triangle)
+    lead, share = _light_pairs(triangle, p, take(hits.t))
+    if lead is None:
+        light, k0, k1, c0, c1, ambient = _lighting(building, c, p, n, mat, sem, rng)
+    else:
+        light, k0, k1, c0, c1, ambient = _lighting(
+            building,
+            c,
+            np.take(p, lead, axis=1),
+            np.take(n, lead, axis=1),
+            np.take(mat, lead),
+            np.take(sem, lead),
+            rng,
+        )
+        light = np.take(light, share)
     rad = alb
     rad *= light
 
-    # 3. glossy floors: highlights of both lights (their reflections on polished floors)
-    #    and a Fresnel sheen mirroring the region's walls at grazing angles
+    # 3. glossy floors: highlights of both lights (their reflections on polished floors),
+    #    per hit, and a Fresnel sheen mirroring the region's walls at grazing angles
     gloss = np.take(tab.gloss, mat)
-    shiny = np.flatnonzero(floor & (gloss > _MIN_GLOSS))
+    shiny = gloss > _MIN_GLOSS
+    shiny &= sem == SEMANTIC.index("floor")
+    shiny = np.flatnonzero(shiny)
     if shiny.size:
         # (indexing, not np.take: directions may be a strided view, which np.take would copy)
         rows = shiny if every else np.take(idx, shiny)
         view = -np.asarray(np.asarray(directions)[rows], np.float32).T  # (3, s)
         g = gloss[shiny]
         sh = np.take(tab.shininess, mat[shiny])
+        q = shiny if lead is None else np.take(share, shiny)  # the lit hit each one reads
+        ps = np.take(p, shiny, axis=1)
         spec = np.zeros(shiny.size, np.float32)
-        for ld, inv, cc in ((l0, i0, c0), (l1, i1, c1v)):  # cc: the shadowed contribution
-            h = np.take(ld, shiny, axis=1) * np.take(inv, shiny) + view
+        for kk, cc in ((k0, c0), (k1, c1)):  # cc: the shadowed contribution
+            h = np.take(c.lights_planar[:3], np.take(kk, q), axis=1)
+            h -= ps
+            inv = h[0] * h[0] + h[1] * h[1] + h[2] * h[2] + np.float32(1e-8)
+            np.sqrt(inv, out=inv)
+            np.divide(np.float32(1.0), inv, out=inv)
+            h *= inv
+            h += view
             ndh = h[2] / (np.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]) + np.float32(1e-6))
             hot = np.flatnonzero(ndh > _SPEC_CUTOFF)
             if hot.size:
                 s = sh[hot]
-                q = shiny[hot]
-                spec[hot] += cc[q] * np.power(ndh[hot], s) * (s + 8.0) * np.float32(1 / 8)
+                spec[hot] += (
+                    np.take(cc, q[hot]) * np.power(ndh[hot], s) * (s + 8.0) * np.float32(1 / 8)
+                )
         x = 1.0 - np.clip(view[2], 0.0, 1.0)
         x2 = x * x
-        sheen = (0.04 + 0.96 * x2 * x2 * x) * ambient[shiny] * np.float32(_SHEEN)
-        rad[:, shiny] += g * spec + (g * sheen) * c.wall[:, None]
+        sheen = (0.04 + 0.96 * x2 * x2 * x) * np.take(ambient, q) * np.float32(_SHEEN)
+        spec *= g
+        sheen *= g
+        for k in range(3):  # row by row: numpy's 2D fancy-index updates are 3x slower
+            row = rad[k]
+            row[shiny] = np.take(row, shiny) + (spec + sheen * c.wall[k])
     # 4. lit ceiling panels emit
     emit = np.take(tab.emission, mat)
     lit = np.flatnonzero(emit > 0)
@@ -1257,5 +1375,6 @@ def shade(
     if every:
         return rad.T
     out = np.zeros((3, n_rays), np.float32)
-    out[:, idx] = rad
+    for k in range(3):
+        out[k, idx] = rad[k]
     return out.T

@@ -240,11 +240,13 @@ def omni_geometry(camera: CameraModel, camera_height: float) -> OmniGeometry:
         float(annulus.r_max),
         float(np.hypot(max(annulus.cx, w - annulus.cx), max(annulus.cy, h - annulus.cy))),
     )
+    rays_robot = np.ascontiguousarray(rays_robot)
+    rays_robot.setflags(write=False)  # cached and shared: read-only
     return OmniGeometry(
         camera=camera,
         camera_height=float(camera_height),
         pixel_index=flat.astype(np.int64),
-        rays_robot=np.ascontiguousarray(rays_robot),
+        rays_robot=rays_robot,
         valid=valid,
         radius=radius,
         r_min=float(annulus.r_min),
@@ -285,17 +287,34 @@ def world_rays(pose: np.ndarray, rays_robot: np.ndarray, origin_robot: np.ndarra
         raise ValueError(
             f"need rays_robot (N, 3) and origin_robot (3,), got {r.shape} and {o.shape}"
         )
+    # one (N, 4) @ (4, 6) product: rows (direction, 1) times the rotation about z and the
+    # origin (exact: its rows meet the direction only through zeros)
+    transform = np.zeros((4, 6), np.float32)
+    transform[3, :3] = (x + c * o[0] - s * o[1], y + s * o[0] + c * o[1], o[2])
+    transform[0, 3], transform[1, 3] = c, -s
+    transform[0, 4], transform[1, 4] = s, c
+    transform[2, 5] = 1.0
     rays = np.empty((len(r), 6), np.float32)
-    # column by column: numpy loops fastest along the N rays
-    for k, value in enumerate((x + c * o[0] - s * o[1], y + s * o[0] + c * o[1], o[2])):
-        rays[:, k] = value
-    c32, s32 = np.float32(c), np.float32(s)
-    np.multiply(r[:, 0], c32, out=rays[:, 3])
-    rays[:, 3] -= s32 * r[:, 1]
-    np.multiply(r[:, 0], s32, out=rays[:, 4])
-    rays[:, 4] += c32 * r[:, 1]
-    rays[:, 5] = r[:, 2]
+    np.matmul(_homogeneous(r), transform, out=rays)
     return rays
+
+
+_HOMOGENEOUS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _homogeneous(rays: np.ndarray) -> np.ndarray:
+    """``(N, 4)`` float32 rows ``(ray, 1)``, kept for the last few large ray sets (the
+    cameras' fixed rays), built anew for others."""
+    entry = _HOMOGENEOUS.get(id(rays))
+    if entry is not None and entry[0] is rays:
+        return entry[1]
+    out = np.ones((len(rays), 4), np.float32)
+    out[:, :3] = rays
+    if len(rays) >= 1024 and not rays.flags.writeable:
+        if len(_HOMOGENEOUS) >= 16:
+            _HOMOGENEOUS.clear()
+        _HOMOGENEOUS[id(rays)] = (rays, out)
+    return out
 
 
 def rays_to_world(
@@ -326,7 +345,11 @@ def cast_omni(
         ``directions (N, 3)`` in the world frame.
     """
     rays = world_rays(pose, geometry.rays_robot, np.array([0.0, 0.0, geometry.camera_height]))
-    return scene.cast_rays(rays), rays[:, :3], rays[:, 3:]
+    return (
+        scene.cast_rays(rays, viewpoint=rays[0, :3] if len(rays) else None),
+        rays[:, :3],
+        rays[:, 3:],
+    )
 
 
 def omni_ground_truth(
@@ -353,7 +376,9 @@ def omni_ground_truth(
     rng_img = np.zeros(h * w, np.float32)
     rng_img[idx] = np.where(hits.hit, hits.t, np.float32(0.0))
     semantic = np.full(h * w, IGNORE, np.uint8)
-    semantic[idx] = np.where(hits.hit, hits.semantic, np.uint8(_VOID))
+    # (Scene.cast's misses already read void and NO_INSTANCE; other Hits may not)
+    cast = hits.triangle is not None and scene is not None
+    semantic[idx] = hits.semantic if cast else np.where(hits.hit, hits.semantic, np.uint8(_VOID))
     layout = np.full(h * w, IGNORE, np.uint8)
     if scene is not None and hits.triangle is not None:
         # one class per triangle (the trailing row: misses), looked up per ray
@@ -366,7 +391,9 @@ def omni_ground_truth(
     else:
         layout[idx] = layout_from_normals(hits.normal, yaw, hits.hit)
     instance = np.full(h * w, NO_INSTANCE, np.int32)
-    instance[idx] = np.where(hits.hit, hits.object_id, np.int32(NO_INSTANCE))
+    instance[idx] = (
+        hits.object_id if cast else np.where(hits.hit, hits.object_id, np.int32(NO_INSTANCE))
+    )
     return {
         "range": rng_img.reshape(h, w),
         "semantic": semantic.reshape(h, w),
@@ -446,7 +473,12 @@ def apply_camera_effects(
     gain = effects.exposure
     if effects.auto_exposure:
         rows = radiance.T if radiance.T.flags.c_contiguous else radiance  # (a planar shader's)
-        mean = float(rows.mean()) if len(radiance) else 0.0
+        if not len(radiance):
+            mean = 0.0
+        elif rows.flags.c_contiguous and rows.dtype == np.float32:
+            mean = cv2.sumElems(rows.reshape(len(rows), -1))[0] / rows.size  # (SIMD, float64 sums)
+        else:
+            mean = float(rows.mean())
         auto = effects.auto_exposure_target / max(mean, 1e-6)
         gain *= min(max(auto, effects.exposure_range[0]), effects.exposure_range[1])
     draws = rng.standard_normal(4)
@@ -468,8 +500,11 @@ def apply_camera_effects(
     img = np.take(source, maps.source, axis=0).reshape(h, w, 3)
     # Step 3: optical blur.
     if effects.blur_sigma_px > 0:
+        # a (2k + 1)-tap kernel, k = round(2 sigma), at least 1 (3 taps at the default
+        # 0.6 px: the taps beyond would weigh 0.5 %)
+        taps = 2 * max(1, round(2.0 * effects.blur_sigma_px)) + 1
         cv2.GaussianBlur(
-            img, (0, 0), effects.blur_sigma_px, dst=img, borderType=cv2.BORDER_REPLICATE
+            img, (taps, taps), effects.blur_sigma_px, dst=img, borderType=cv2.BORDER_REPLICATE
         )
     np.maximum(img, 0.0, out=img)
     # Step 4: sensor noise, independent per pixel and channel: uniform draws (256 levels, from
@@ -498,6 +533,8 @@ def apply_camera_effects(
         ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(effects.jpeg_quality)])
         if not ok:
             raise RuntimeError("cv2.imencode failed to JPEG-encode the omni image")
+        if hasattr(cv2, "IMREAD_COLOR_RGB"):  # OpenCV >= 4.11 decodes straight to RGB
+            return cv2.imdecode(buf, cv2.IMREAD_COLOR_RGB)
         bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR)
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 

@@ -176,10 +176,20 @@ class MaterialReflectivity:
         table = table.mean(axis=1) if table.ndim == 2 else table
         # read at material + 1: a miss (-1) and unknown ids (clipped to the last row) read 0
         self._table = np.concatenate([[0.0], table, [0.0]]).astype(np.float32)
+        self._per_triangle: tuple[Scene, np.ndarray] | None = None  # the last scene's table
 
     def of_materials(self, material: np.ndarray) -> np.ndarray:
         """``(N,)`` float32 reflectivity of material ids ``(N,)``; 0 for -1 and unknown ids."""
         return np.take(self._table, np.asarray(material, np.int64) + 1, mode="clip")
+
+    def of_triangles(self, scene: Scene, triangle: np.ndarray) -> np.ndarray:
+        """``(N,)`` float32 reflectivity of the triangles ``(N,)`` of ``scene`` (as
+        :meth:`Scene.intersect` returns them; 0 for a miss): :meth:`of_materials` of their
+        materials, through a per-triangle table kept for the last scene."""
+        if self._per_triangle is None or self._per_triangle[0] is not scene:
+            table = self.of_materials(scene.triangle_materials(np.arange(scene.num_triangles + 1)))
+            self._per_triangle = (scene, table)
+        return np.take(self._per_triangle[1], triangle)
 
     def __call__(self, hits: Hits) -> np.ndarray:
         return self.of_materials(hits.material)
@@ -240,6 +250,11 @@ class RangeCameraGeometry:
     pixel_index: np.ndarray
     origin_robot: np.ndarray
 
+    @functools.cached_property
+    def planar_rays(self) -> np.ndarray:
+        """``(3, H*W)`` float32 :attr:`rays_robot` as contiguous component rows."""
+        return np.ascontiguousarray(self.rays_robot.T)
+
 
 @functools.lru_cache(maxsize=8)
 def range_camera_geometry(config: RangeCameraConfig) -> RangeCameraGeometry:
@@ -250,9 +265,10 @@ def range_camera_geometry(config: RangeCameraConfig) -> RangeCameraGeometry:
     rays /= np.linalg.norm(rays, axis=1, keepdims=True)
     order = tile_order(v.ravel().astype(np.int64), u.ravel().astype(np.int64))
     rays = rays[order]
-    rays_robot = rays @ range_camera_rotation(config.tilt_deg).T
+    rays_robot = np.ascontiguousarray(rays @ range_camera_rotation(config.tilt_deg).T, np.float32)
+    rays_robot.setflags(write=False)  # cached and shared: read-only
     return RangeCameraGeometry(
-        rays_robot=np.ascontiguousarray(rays_robot, dtype=np.float32),
+        rays_robot=rays_robot,
         ray_z=rays[:, 2].astype(np.float32),
         pixel_index=order.astype(np.int64),
         origin_robot=np.asarray(config.position, dtype=np.float64),
@@ -267,6 +283,20 @@ def _floor_fan(config: RangeCameraConfig) -> FloorFan | None:
         return None
     geometry = range_camera_geometry(config)
     return FloorFan(geometry.rays_robot, config.position[2])
+
+
+def _robot_normals(scene: Scene, yaw: float) -> np.ndarray:
+    """``(3, T + 1)`` float32 planar unit normals of the scene's triangles (0 for the miss
+    row) in the frame of a robot heading ``yaw`` radians."""
+    n = scene.triangle_normals(np.arange(scene.num_triangles + 1))
+    c, s = np.float32(math.cos(yaw)), np.float32(math.sin(yaw))
+    out = np.empty_like(n)
+    np.multiply(n[0], c, out=out[0])
+    out[0] += s * n[1]
+    np.multiply(n[1], c, out=out[1])
+    out[1] -= s * n[0]
+    out[2] = n[2]
+    return out
 
 
 def render_range_camera(
@@ -309,15 +339,18 @@ def render_range_camera(
     noisy *= sigma
     noisy += depth
     # Step 5: dropouts.
-    n = scene.triangle_normals(triangle)  # (3, N), either side: only |cos| matters
-    cos_inc = n[0] * rays[:, 3]
-    cos_inc += n[1] * rays[:, 4]
-    cos_inc += n[2] * rays[:, 5]
+    # (the normals turned into the robot frame, per triangle, meet the robot-frame rays'
+    # contiguous components; either side: only |cos| matters)
+    n = np.take(_robot_normals(scene, float(pose[2])), triangle, axis=1)  # (3, N)
+    d = geometry.planar_rays
+    cos_inc = n[0] * d[0]
+    cos_inc += n[1] * d[1]
+    cos_inc += n[2] * d[2]
     np.abs(cos_inc, out=cos_inc)
     if reflectivity is None:
         rho = np.float32(config.default_reflectivity)
     elif isinstance(reflectivity, MaterialReflectivity):
-        rho = reflectivity.of_materials(scene.triangle_materials(triangle))
+        rho = reflectivity.of_triangles(scene, triangle)
     else:
         rho = np.asarray(reflectivity(scene.hits(rays, t, triangle)), np.float32)
     near = np.maximum(finite, np.float32(1e-3))

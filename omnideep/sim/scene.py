@@ -454,6 +454,7 @@ class Scene:
         )  # (3, T + 1) planar
         self.nthreads = nthreads
         self._scene = _open3d_scene(self.vertices, self.triangles)
+        self._first_vertex: np.ndarray | None = None  # (3, T + 1), for _facing_normals
         self._footprints: dict[tuple[float, float], FootprintRaster] = {}
         # The floor shortcut: a hierarchy without the floor triangles (z = 0, facing up)
         # and the floor raster.
@@ -601,22 +602,55 @@ class Scene:
         :meth:`intersect` returns them; 0 for a miss), on the side their winding gives."""
         return np.take(self._normal, triangle, axis=1)
 
+    def _facing_normals(self, viewpoint: np.ndarray) -> np.ndarray:
+        """``(3, T + 1)`` float32 planar unit normals turned towards ``viewpoint`` ``(3,)``
+        (the side a ray from it meets; 0 for the miss row)."""
+        o = np.asarray(viewpoint, np.float32).reshape(3)
+        if self._first_vertex is None:
+            self._first_vertex = np.ascontiguousarray(
+                np.concatenate([self.vertices[self.triangles[:, 0]], np.zeros((1, 3), np.float32)]).T
+            )
+        side = np.zeros(self.num_triangles + 1, np.float32)
+        for k in range(3):  # n . (v0 - o): > 0 where the viewpoint lies behind the normal
+            side += self._normal[k] * (self._first_vertex[k] - o[k])
+        return np.where(side > 0, -self._normal, self._normal)
+
     def triangle_materials(self, triangle: np.ndarray) -> np.ndarray:
         """``(N,)`` int32 material of triangles ``(N,)`` (as :meth:`intersect` returns them;
         -1 for a miss)."""
         return np.take(self._material, triangle)
 
-    def cast_rays(self, rays: np.ndarray) -> Hits:
+    def cast_rays(self, rays: np.ndarray, *, viewpoint: np.ndarray | None = None) -> Hits:
         """:meth:`cast` of rays packed as ``(N, 6)`` float32 rows (:func:`ray_buffer`).
 
         Always through the full hierarchy (never the floor shortcut of :meth:`intersect`):
         shading reads the hit points, and these are then the ray caster's to the last bit.
+
+        Args:
+            rays: the rays.
+            viewpoint: optional ``(3,)`` origin that every ray shares (a camera's), metres:
+                the normals are then turned to face it once per triangle (see :meth:`hits`).
         """
         t, triangle = self._cast(self._scene, self._check_rays(rays))
-        return self.hits(rays, t, triangle)
+        return self.hits(rays, t, triangle, viewpoint=viewpoint)
 
-    def hits(self, rays: np.ndarray, t: np.ndarray, triangle: np.ndarray) -> Hits:
-        """:class:`Hits` of ``rays`` (``(N, 6)``) from their :meth:`intersect` result."""
+    def hits(
+        self,
+        rays: np.ndarray,
+        t: np.ndarray,
+        triangle: np.ndarray,
+        *,
+        viewpoint: np.ndarray | None = None,
+    ) -> Hits:
+        """:class:`Hits` of ``rays`` (``(N, 6)``) from their :meth:`intersect` result.
+
+        Args:
+            rays, t, triangle: the rays and their :meth:`intersect` result.
+            viewpoint: optional ``(3,)`` origin that every ray shares, metres. A ray from it
+                meets a triangle's plane from the side the viewpoint lies on, so the normals
+                are turned to face it once per triangle instead of once per ray (the same
+                sides, but for rays that graze a plane through the viewpoint).
+        """
         hit = triangle < self.num_triangles
         t0 = np.where(hit, t, np.float32(0.0))
         # planar (3, N) hit points and normals; the normal is turned to face the ray's origin
@@ -624,11 +658,14 @@ class Scene:
         for k in range(3):
             np.multiply(rays[:, 3 + k], t0, out=point[k])
             point[k] += rays[:, k]
-        normal = self.triangle_normals(triangle)
-        dot = normal[0] * rays[:, 3]
-        dot += normal[1] * rays[:, 4]
-        dot += normal[2] * rays[:, 5]
-        np.negative(normal, out=normal, where=dot > 0)
+        if viewpoint is not None:
+            normal = np.take(self._facing_normals(viewpoint), triangle, axis=1)
+        else:
+            normal = self.triangle_normals(triangle)
+            dot = normal[0] * rays[:, 3]
+            dot += normal[1] * rays[:, 4]
+            dot += normal[2] * rays[:, 5]
+            np.negative(normal, out=normal, where=dot > 0)
         return Hits(
             t=t,
             point=point.T,

@@ -17,12 +17,14 @@ from omnideep.sim.appearance import (
     Material,
     MaterialTable,
     Surface,
+    _light_pairs,
     albedo,
     get_style,
     shade,
 )
 from omnideep.sim.building import Building, BuildingConfig, generate_building
 from omnideep.sim.floorplan import FloorPlan, Region
+from omnideep.sim.omnicam import cast_omni, default_omni_camera, omni_geometry
 from omnideep.sim.scene import box_part
 
 FLOOR, VERTICAL, CLUTTER, CEILING = (
@@ -370,3 +372,42 @@ def test_every_train_and_held_out_style_renders():
         o = np.tile(np.array([x, y, 0.8], np.float32), (500, 1))
         rad = shade(b, b.scene().cast(o, d), o, d, rng)
         assert np.isfinite(rad).all() and rad.mean() > 0.01, style
+
+
+# ---------------------------------------------------------------------------------------
+# shared lighting
+# ---------------------------------------------------------------------------------------
+
+
+def test_light_pairs_share_within_two_by_two_squares_on_one_triangle_only():
+    # 35 hits: two rows of 8 on triangle 0 one centimetre apart (a full square pattern),
+    # two rows of 8 on distinct triangles, and a tail of 3 (never shared)
+    m = 35
+    col, row = np.arange(m) % 8, (np.arange(m) // 8) % 2
+    p = np.stack([col * 0.01, row * 0.01, np.zeros(m)]).astype(np.float32)
+    t = np.ones(m, np.float32)
+    triangle = np.zeros(m, np.int64)
+    triangle[16:] = np.arange(16, m)
+    p[:, 3] += 1.0  # hit 3 lies a metre from hit 2: lit by itself
+    lead, share = _light_pairs(triangle, p, t)
+    np.testing.assert_array_equal(lead, [0, 2, 3, 4, 6, *range(16, m)])
+    reads = lead[share]  # the lit hit whose lighting each hit takes
+    np.testing.assert_array_equal(reads[:16], [0, 0, 2, 3, 4, 4, 6, 6, 0, 0, 2, 2, 4, 4, 6, 6])
+    np.testing.assert_array_equal(reads[16:], np.arange(16, m))
+    assert _light_pairs(None, p, t) == (None, None)
+    assert _light_pairs(np.arange(m), p, t) == (None, None)  # no two hits share a triangle
+
+
+def test_shared_lighting_matches_lighting_every_hit():
+    b = generate_building(BuildingConfig.tiny(), seed=1, style="lab")
+    geometry = omni_geometry(default_omni_camera(), 1.1)
+    hits, o, d = cast_omni(b.scene(), np.array([*b.waypoints[0, :2], 0.3]), geometry)
+    idx = np.flatnonzero(hits.hit)
+    lead, _ = _light_pairs(hits.triangle[idx], np.ascontiguousarray(hits.point[idx].T), hits.t[idx])
+    assert len(lead) < 0.5 * len(idx)  # lighting computed for under half of the hits
+    shared = shade(b, hits, o, d, np.random.default_rng(0))
+    every = shade(b, dataclasses.replace(hits, triangle=None), o, d, np.random.default_rng(0))
+    rel = np.abs(shared - every).sum(axis=1) / np.maximum(every.sum(axis=1), 1e-3)
+    # one-ray shadow estimates differ where they are drawn per square instead of per hit
+    assert np.median(rel) < 0.01 and np.percentile(rel, 90) < 0.03
+    assert abs(shared.mean() - every.mean()) < 0.01 * every.mean()

@@ -76,6 +76,23 @@ def test_cast_rays_hits_match_the_triangles_and_face_the_rays(scene):
         np.testing.assert_array_equal(getattr(again, name), getattr(hits, name), err_msg=name)
 
 
+def test_normals_turned_towards_a_shared_viewpoint_match_the_per_ray_turn(scene):
+    # many rays from one point inside the cube's reach and from below the floor slab's top:
+    # per-triangle facing (viewpoint) and per-ray facing agree on every hit
+    rng = np.random.default_rng(0)
+    for origin in ((0.0, 0.0, 0.5), (2.5, 0.0, -0.05), (2.5, 2.0, 0.3)):
+        d = rng.normal(size=(500, 3)).astype(np.float32)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        rays = ray_buffer(np.broadcast_to(np.float32(origin), d.shape), d)
+        per_ray = scene.cast_rays(rays)
+        shared = scene.cast_rays(rays, viewpoint=np.asarray(origin))
+        assert per_ray.hit.any()
+        np.testing.assert_array_equal(shared.normal, per_ray.normal)
+        np.testing.assert_array_equal(shared.triangle, per_ray.triangle)
+        facing = np.einsum("ij,ij->i", shared.normal, d)
+        assert (facing[shared.hit] <= 0).all()
+
+
 def test_packed_entry_points_reject_unpacked_rays(scene):
     o, d = _rays()
     with pytest.raises(ValueError, match=r"\(N, 6\) float32"):
