@@ -41,6 +41,9 @@ class RunConfig:
         range_regression: JSON of the laser-fitted image-to-metric regression (thesis 8.3.2,
             ``omnideep bench metric --save``) to place the ONNX model's free space on the floor
             instead of the calibrated camera model; None: the calibrated model.
+        free_threshold: decision threshold on the ONNX model's ``P(floor)``: a pixel is
+            floor for the behaviors and the maps when ``P(floor) >= free_threshold``
+            (:class:`omnideep.runtime.perception.OnnxPerception`).
         mission: the mission sentence.
         rate_hz: frame rate of the loop (the simulated robot's clock), Hz.
         max_steps: mission frames at most.
@@ -82,6 +85,7 @@ class RunConfig:
     model: str | None = None
     threads: int = 1
     range_regression: str | None = None
+    free_threshold: float = 0.5
     mission: str = DEFAULT_MISSION
     rate_hz: float = 5.0
     max_steps: int = 1500
@@ -115,6 +119,7 @@ class RunConfig:
                 "localisation_steps": self.localisation_steps >= 0,
                 "localisation_drive": self.localisation_drive in ("path", "wander"),
                 "threads": self.threads >= 1,
+                "free_threshold": 0.0 < self.free_threshold < 1.0,
                 "mcap_image_every": self.mcap_image_every >= 1,
             },
         )

@@ -52,7 +52,7 @@ def build_perception(config: RunConfig, building: Any) -> Any:
         regression = RangeRegression.load(config.range_regression)
     return OnnxPerception(
         runtime, rig.camera, rig.camera_height, size=config.birdseye_size, resolution=config.birdseye_resolution,
-        range_regression=regression,
+        range_regression=regression, free_threshold=config.free_threshold,
     )
 
 

@@ -5,7 +5,10 @@ The network answers in the omni image (free space, semantics) and per panorama c
 outputs into a :class:`~omnideep.navigation.perception.Percept`:
 
 * free space: ``P(floor)`` per omni pixel sampled at each bird's-eye cell's pixel
-  (:func:`omnideep.geometry.birdseye.birdseye_grid`, bilinear), NaN outside the annulus;
+  (:func:`omnideep.geometry.birdseye.birdseye_grid`, bilinear), NaN outside the annulus.
+  With a decision threshold ``t`` other than 0.5 the floor logit is shifted by
+  ``-log(t / (1 - t))``, so that the 0.5 the behaviors and the inverse sensor model test
+  against stands for ``P(floor) >= t`` (one setting for every consumer of the grid);
 * place: the softmax of the place logits;
 * doors: the sigmoid of the per-column door logits, and closed / open per column mapped to
   :data:`omnideep.classes.DOOR_STATE` (``closed`` / ``open``).
@@ -13,6 +16,7 @@ outputs into a :class:`~omnideep.navigation.perception.Percept`:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -58,6 +62,9 @@ class OnnxPerception:
             (:class:`omnideep.mapping.range_regression.RangeRegression`) to use for the
             bird's-eye grid's radial scale instead of the calibrated camera model; None: the
             calibrated model.
+        free_threshold: decision threshold of the free-space head: a pixel with
+            ``P(floor) >= free_threshold`` comes out as ``>= 0.5`` in the percept (the
+            behaviors' and the inverse sensor model's threshold).
     """
 
     def __init__(
@@ -69,8 +76,12 @@ class OnnxPerception:
         size: tuple[int, int] = (120, 120),
         resolution: float = 0.05,
         range_regression: Any = None,
+        free_threshold: float = 0.5,
     ) -> None:
+        if not 0.0 < free_threshold < 1.0:
+            raise ValueError(f"free_threshold must lie in (0, 1), got {free_threshold}")
         self.model = model
+        self._floor_bias = np.float32(math.log(free_threshold / (1.0 - free_threshold)))
         self.resolution = float(resolution)
         if range_regression is None:
             map_uv, valid = birdseye_grid(camera, camera_height=camera_height, size=size, resolution=resolution)
@@ -97,7 +108,8 @@ class OnnxPerception:
         self.last = out
         free = None
         if "freespace" in out:
-            p_floor = softmax(out["freespace"], axis=0)[1].astype(np.float32)
+            logits = np.asarray(out["freespace"], np.float32)
+            p_floor = sigmoid(logits[1] - logits[0] - self._floor_bias)
             bev = cv2.remap(p_floor, self._map_x, self._map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
             free = np.where(self._valid, bev, np.float32(np.nan)).astype(np.float32)
         place = softmax(out["place"], axis=0) if "place" in out else None

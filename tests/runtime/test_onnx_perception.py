@@ -5,6 +5,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from omnideep.mapping.range_regression import (
     RangeRegression,
@@ -58,3 +59,22 @@ def test_birdseye_free_space_from_the_regression_lies_where_its_ranges_say():
     far = RangeRegression(coef=tuple(1.2 * np.asarray(same.coef)), r_min=same.r_min, r_max=same.r_max)
     stretched = OnnxPerception(model, cam, h, size=(80, 80), resolution=0.05, range_regression=far)
     assert abs(_free_extent(stretched, cam) - 1.8) <= 0.06
+
+
+def test_free_threshold_moves_the_floor_decision_to_that_probability():
+    rig = RigConfig()
+    cam, h = rig.camera, rig.camera_height
+    # P(floor) = 0.3 everywhere: obstacle at the default threshold, floor at 0.25
+    logit = np.float32(np.log(0.3 / 0.7))
+    logits = np.stack([np.zeros((cam.height, cam.width)), np.full((cam.height, cam.width), logit)]).astype(np.float32)
+    model = lambda rgb: {"freespace": logits[None]}  # noqa: E731
+    default = OnnxPerception(model, cam, h, size=(40, 40), resolution=0.05).percept(_frame(cam)).free
+    seen = np.isfinite(default)
+    assert seen.any()
+    np.testing.assert_allclose(default[seen], 0.3, atol=1e-5)
+    loose = OnnxPerception(model, cam, h, size=(40, 40), resolution=0.05, free_threshold=0.25).percept(_frame(cam)).free
+    assert np.all(loose[seen] > 0.5)
+    strict = OnnxPerception(model, cam, h, size=(40, 40), resolution=0.05, free_threshold=0.35).percept(_frame(cam)).free
+    assert np.all(strict[seen] < 0.5)
+    with pytest.raises(ValueError, match="free_threshold"):
+        OnnxPerception(model, cam, h, free_threshold=1.0)
