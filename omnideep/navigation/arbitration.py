@@ -42,6 +42,7 @@ from omnideep.navigation.avoidance import AvoidanceConfig, ObstacleAvoidance, wi
 from omnideep.navigation.behavior import Stage
 from omnideep.navigation.command import DEFAULT_LIMITS, STOP, Command, RobotLimits
 from omnideep.navigation.perception import FreeSpaceMemory, Percept
+from omnideep.navigation.recovery import PathHistory, Retreat, RetreatConfig
 from omnideep.navigation.safety import SafetyConfig, SafetySupervisor
 from omnideep.sim.robot import pose_between, pose_compose, wrap_angle
 
@@ -95,6 +96,10 @@ class ArbiterConfig:
             against something it does not see: a table top above the laser, beyond where the
             floor-only view puts it) marks an obstacle just ahead of where the robot stood,
             for this many frames (:class:`BumpMemory`; 0 turns it off).
+        recoveries: a stuck stage (not ``stuck_is_done``) first backs the robot up along
+            the way it came (:class:`omnideep.navigation.recovery.Retreat`) and restarts,
+            this many times per behavior, before it fails (0: it fails at once).
+        retreat_distance: how far back along its path the robot backs up, metres.
     """
 
     place_window: int = 5
@@ -111,6 +116,8 @@ class ArbiterConfig:
     stuck_radius: float = 0.25
     bump_frames: int = 150
     narrow_laser_inflate: float = 0.02
+    recoveries: int = 1
+    retreat_distance: float = 0.5
 
     def __post_init__(self) -> None:
         check_fields(
@@ -127,6 +134,8 @@ class ArbiterConfig:
                 "stuck_radius": self.stuck_radius > 0,
                 "bump_frames": self.bump_frames >= 0,
                 "narrow_laser_inflate": self.narrow_laser_inflate >= 0,
+                "recoveries": self.recoveries >= 0,
+                "retreat_distance": self.retreat_distance > 0,
             },
         )
 
@@ -393,6 +402,10 @@ class Arbiter:
         )
         self.bumps = BumpMemory(config.bump_frames) if config.bump_frames > 0 else None
         self._last_command: Command | None = None
+        retreat = RetreatConfig(distance=config.retreat_distance)
+        self.path = PathHistory(retreat.spacing, retreat.history)
+        self.retreat = Retreat(retreat, limits)
+        self._recoveries = 0  # retreats of the running behavior
 
     @property
     def finished(self) -> bool:
@@ -426,9 +439,10 @@ class Arbiter:
             BehaviorResult(b.name, status, message, self._start_place, self.place, self._frames)
         )
         self._stages = None
-        self._stage = self._frames = self._verify = 0
+        self._stage = self._frames = self._verify = self._recoveries = 0
         self.avoidance.reset()
         self.progress.reset()
+        self.retreat.cancel()
         self.index = (
             len(self.mission)
             if status != "succeeded" and self.config.abort_on_failure
@@ -458,6 +472,8 @@ class Arbiter:
         )
         if percept.place is not None:
             self._places.append(np.asarray(percept.place, np.float64))
+        if reason is None:
+            self.path.update(percept.odometry)
         if self.bumps is not None and reason is None:
             self.bumps.update(
                 percept.odometry,
@@ -535,6 +551,14 @@ class Arbiter:
             return self._report(percept, "failed", message, STOP)
         # Step 3: the stage, with obstacle avoidance above it (unless the behavior loops).
         stage = self._stages[self._stage]
+        if self.retreat.active:
+            back = self.retreat.step(percept.odometry)
+            if back is not None:
+                return self._report(percept, "running", f"{stage.name}: backing up", back)
+            # Backed up: the stage starts again from there.
+            stage.reset()
+            self.avoidance.reset()
+            self.progress.reset()
         stuck = self.progress.update(percept.odometry)
         if (
             stuck is not None
@@ -548,6 +572,17 @@ class Arbiter:
             if self._stage >= len(self._stages):
                 self._places.clear()
             return self._report(percept, "running", f"{stage.name}: {stuck}", STOP)
+        if (
+            stuck is not None
+            and stuck.startswith("stuck")
+            and self._recoveries < self.config.recoveries
+            and self.retreat.start(self.path.points, percept.odometry)
+        ):
+            self._recoveries += 1
+            self.progress.reset()
+            back = self.retreat.step(percept.odometry)
+            assert back is not None
+            return self._report(percept, "running", f"{stage.name}: {stuck}; backing up", back)
         if stuck is not None:
             message = f"{stage.name} failed: {stuck}"
             self._end("failed", message)

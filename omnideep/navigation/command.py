@@ -26,7 +26,8 @@ class Command:
     """A unicycle command.
 
     Attributes:
-        v: forward speed, m/s (>= 0 for every behavior: the robot never reverses).
+        v: forward speed, m/s (>= 0 for every behavior; negative only while the arbiter
+            backs a stuck robot up, :mod:`omnideep.navigation.recovery`).
         w: turn rate, rad/s, counter-clockwise positive.
     """
 

@@ -96,6 +96,11 @@ class DoorPassingConfig:
             (the exit conditions count only then), radians.
         back_lateral: going back through a remembered door, the approach is skipped within
             this offset from the door's normal, metres.
+        normal_range: while servoing a door the EKF has localised, within this distance
+            before the door line the robot steers along the door's normal by the EKF
+            (:func:`normal_pursuit`) instead of the posts' bisector, metres: there the posts
+            stand beside the robot, their bisector is ill-conditioned, and bisector and
+            :meth:`DoorTraversal._facing` turned the robot back and forth on the spot.
         hold_frames: once the EKF has localised the door, frames without the door that its
             prediction stands in for (before the servo phase) until the traversal fails.
         match_gate: a sighting must lie this close to the door's expected bearing, radians.
@@ -118,6 +123,7 @@ class DoorPassingConfig:
     hold_frames: int = 75
     approach_frames: int = 60
     back_lateral: float = 0.5
+    normal_range: float = 0.6
     exit_heading: float = math.radians(60.0)
     match_gate: float = math.radians(35.0)
     threshold: float = 0.5
@@ -144,6 +150,7 @@ class DoorPassingConfig:
                 "hold_frames": self.hold_frames >= 1,
                 "approach_frames": self.approach_frames >= 1,
                 "back_lateral": self.back_lateral >= 0,
+                "normal_range": self.normal_range >= 0,
                 "exit_heading": 0 < self.exit_heading <= math.pi,
                 "match_gate": self.match_gate > 0,
                 "threshold": 0 < self.threshold < 1,
@@ -481,6 +488,12 @@ class DoorTraversal:
             return StageOutput(
                 normal_pursuit(state, c.v0, c.k_servo, self.limits),
                 message="traversing the door (held by the EKF)",
+            )
+        near = self.ekf.predicted_pose(o) if self.phase == "servo" else None
+        if near is not None and float(near[0]) >= -c.normal_range:
+            return StageOutput(
+                normal_pursuit(near, c.v0, c.k_servo, self.limits),
+                message="traversing the door (along its normal)",
             )
         return StageOutput(
             servo_control(posts[0], posts[1], c.v0, c.k_servo, self.limits),

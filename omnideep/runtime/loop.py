@@ -100,7 +100,7 @@ class World:
         ):
             return new, False
         turned = unicycle_step(pose, 0.0, w, dt)
-        return turned, v > 1e-6
+        return turned, abs(v) > 1e-6
 
 
 def start_pose(building: Any, rng: np.random.Generator, place: str = "corridor") -> np.ndarray:

@@ -288,3 +288,31 @@ def test_posts_lost_while_turned_away_in_the_doorway_do_not_end_the_traversal():
     stage, outs = run(math.pi / 2)
     assert stage.phase == "servo" and not any(o.done for o in outs)
     assert outs[-1].command.v == 0.0 and outs[-1].command.w < 0  # back towards the door
+
+
+def _door_columns(left: float, right: float, az: np.ndarray) -> np.ndarray:
+    return np.where((az <= left) & (az >= right), 1.0, 0.0)
+
+
+def test_near_the_door_line_the_robot_steers_along_the_ekf_normal_not_the_bisector():
+    """0.4 m before the line of a door the EKF knows, the posts stand almost beside the
+    robot: an uneven sighting (left post at 80 deg, right at -40 deg) puts their bisector
+    20 deg to the left. Steering by it turned the robot off the way through (and
+    :meth:`DoorTraversal._facing` back, on the spot); along the normal it goes straight on."""
+    az = panorama_azimuths(256)
+    door = np.array([0.4, 0.0, 0.0])  # door frame in odometry: its line 0.4 m ahead
+    post = math.atan2(0.5, 0.4)  # a 1 m door: posts at +-51 deg
+    for normal_range, turns_left in ((DoorPassingConfig().normal_range, False), (0.0, True)):
+        stage = DoorTraversal(bearing=None, config=DoorPassingConfig(normal_range=normal_range))
+        stage.ekf.start_from(np.zeros(3), door, 1.0)
+        first = stage.step(Percept(time=0.0, odometry=np.zeros(3), door_prob=_door_columns(post, -post, az), door_azimuth=az))
+        assert stage.phase == "servo", first
+        out = stage.step(
+            Percept(time=0.2, odometry=np.array([0.02, 0.0, 0.0]),
+                    door_prob=_door_columns(math.radians(80), math.radians(-40), az), door_azimuth=az)
+        )
+        if turns_left:  # the bisector's servo
+            assert out.command.w > 0.3, out
+        else:
+            assert abs(out.command.w) < 0.05 and out.command.v > 0.2, out
+            assert "normal" in out.message

@@ -1,0 +1,202 @@
+"""Recovery of a stuck robot: back up along the way it came, then try again.
+
+Not in the thesis (its behaviors never reverse). A robot wedged against a door post, with the
+bird's-eye free space closed round it, turns on the spot until the stuck monitor
+(:class:`omnideep.navigation.arbitration.ProgressMonitor`) fails the behavior. The floor
+behind it is in the camera's blind disc and rarely known free, so a recovery that backs up
+into free space seen in the view (nav2's ``BackUp``) does not start. The way the robot
+came is free by construction: its footprint has just been there. :class:`Retreat` reverses
+along that path (odometry frame) to the point ``distance`` metres back, then the arbiter
+restarts the stage.
+
+Steps per frame:
+
+1. **record** (:class:`PathHistory`): the odometry position, whenever it has moved
+   ``spacing`` metres since the last point kept;
+2. **target** (:func:`retreat_target`): the newest recorded point at least ``distance``
+   metres from where the robot is stuck;
+3. **reverse** (:func:`retreat_control`): back towards it, the robot's rear turned to it::
+
+       e = wrap(atan2(t - p) - (theta + pi))
+       w = clip(k_heading e, -w_max, w_max)
+       v = -speed (1 - |e| / max_heading)   (0, a turn in place, when |e| >= max_heading)
+
+   until within ``tolerance`` of the target or after ``max_frames`` frames.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from omnideep.config import check_fields, config_from_dict
+from omnideep.navigation.command import DEFAULT_LIMITS, Command, RobotLimits
+from omnideep.sim.robot import wrap_angle
+
+__all__ = ["RetreatConfig", "PathHistory", "retreat_target", "retreat_control", "Retreat"]
+
+
+@dataclass(frozen=True)
+class RetreatConfig:
+    """Parameters of the retreat.
+
+    Attributes:
+        distance: how far back along the path the retreat goes, metres.
+        speed: reverse speed, m/s.
+        k_heading: turn-rate gain on the rear's heading error, 1/s.
+        max_heading: a rear heading error at or above this turns in place, radians.
+        tolerance: the retreat ends this near its target, metres.
+        max_frames: the retreat ends after this many frames whatever it reached.
+        spacing: the path keeps a point each time the robot moved this far, metres.
+        history: path points kept (the newest).
+    """
+
+    distance: float = 0.5
+    speed: float = 0.15
+    k_heading: float = 1.5
+    max_heading: float = math.radians(30.0)
+    tolerance: float = 0.08
+    max_frames: int = 40
+    spacing: float = 0.02
+    history: int = 500
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            {
+                "distance": self.distance > 0,
+                "speed": self.speed > 0,
+                "k_heading": self.k_heading > 0,
+                "max_heading": 0 < self.max_heading <= math.pi,
+                "tolerance": self.tolerance > 0,
+                "max_frames": self.max_frames >= 1,
+                "spacing": self.spacing > 0,
+                "history": self.history >= 2,
+            },
+        )
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "retreat") -> RetreatConfig:
+        return config_from_dict(cls, data, source=source)
+
+
+class PathHistory:
+    """The robot's recent path in the odometry frame (step 1).
+
+    Args:
+        spacing: a new point is kept once the robot moved this far from the last, metres.
+        history: points kept (the newest).
+    """
+
+    def __init__(self, spacing: float = 0.02, history: int = 500) -> None:
+        if not spacing > 0 or history < 2:
+            raise ValueError(f"PathHistory needs spacing > 0 and history >= 2, got {spacing}, {history}")
+        self.spacing = float(spacing)
+        self._points: deque[np.ndarray] = deque(maxlen=int(history))
+
+    def clear(self) -> None:
+        self._points.clear()
+
+    def update(self, odometry: np.ndarray) -> None:
+        """Record the odometry pose ``(3,)`` if it moved ``spacing`` from the last point."""
+        xy = np.asarray(odometry, np.float64)[:2].copy()
+        if not self._points or math.hypot(*(xy - self._points[-1])) >= self.spacing:
+            self._points.append(xy)
+
+    @property
+    def points(self) -> np.ndarray:
+        """``(N, 2)`` the kept points, oldest first, metres (odometry frame)."""
+        return np.array(self._points, np.float64).reshape(-1, 2)
+
+
+def retreat_target(path: np.ndarray, position: np.ndarray, distance: float) -> np.ndarray | None:
+    """Step 2: the newest point of ``path`` at least ``distance`` from ``position``.
+
+    Args:
+        path: ``(N, 2)`` points, oldest first, metres.
+        position: ``(2,)`` where the robot is, metres.
+        distance: metres.
+
+    Returns:
+        ``(2,)`` the target, or None when no recorded point is that far.
+    """
+    p = np.asarray(path, np.float64).reshape(-1, 2)
+    if not len(p):
+        return None
+    far = np.flatnonzero(np.hypot(*(p - np.asarray(position, np.float64)[:2]).T) >= distance)
+    return None if not len(far) else p[far[-1]].copy()
+
+
+def retreat_control(
+    odometry: np.ndarray,
+    target: np.ndarray,
+    config: RetreatConfig = RetreatConfig(),
+    limits: RobotLimits = DEFAULT_LIMITS,
+) -> Command:
+    """Step 3: the reverse command towards ``target`` (the rear turned to it).
+
+    Args:
+        odometry: ``(3,)`` the robot's pose ``(x, y, theta)``, metres and radians.
+        target: ``(2,)`` the point to back up to, metres.
+        config: speeds and gains.
+        limits: velocity limits (``w_max``; ``speed`` is capped at ``v_max``).
+
+    Returns:
+        A command with ``v <= 0``.
+    """
+    o = np.asarray(odometry, np.float64)
+    d = np.asarray(target, np.float64)[:2] - o[:2]
+    e = float(wrap_angle(math.atan2(d[1], d[0]) - (o[2] + math.pi)))
+    w = max(-limits.w_max, min(limits.w_max, config.k_heading * e))
+    v = -min(config.speed, limits.v_max) * max(1.0 - abs(e) / config.max_heading, 0.0)
+    return Command(v, w)
+
+
+class Retreat:
+    """Backing up along the recorded path (steps 2-3), one frame at a time.
+
+    Args:
+        config: parameters.
+        limits: velocity limits.
+    """
+
+    name = "backing up"
+
+    def __init__(self, config: RetreatConfig = RetreatConfig(), limits: RobotLimits = DEFAULT_LIMITS) -> None:
+        self.config = config
+        self.limits = limits
+        self.target: np.ndarray | None = None
+        self._frames = 0
+
+    @property
+    def active(self) -> bool:
+        return self.target is not None
+
+    def start(self, path: np.ndarray, odometry: np.ndarray) -> bool:
+        """Pick the target on ``path`` ``(N, 2)`` from the pose ``odometry`` ``(3,)``;
+        returns whether there is one (the retreat is active then)."""
+        self.target = retreat_target(path, np.asarray(odometry)[:2], self.config.distance)
+        self._frames = 0
+        return self.target is not None
+
+    def cancel(self) -> None:
+        """End the retreat (the behavior ended)."""
+        self.target = None
+
+    def step(self, odometry: np.ndarray) -> Command | None:
+        """This frame's command, or None once the target is reached or time is up (the
+        retreat is then inactive)."""
+        if self.target is None:
+            return None
+        self._frames += 1
+        o = np.asarray(odometry, np.float64)
+        reached = math.hypot(*(self.target - o[:2])) <= self.config.tolerance
+        if reached or self._frames > self.config.max_frames:
+            self.target = None
+            return None
+        return retreat_control(o, self.target, self.config, self.limits)

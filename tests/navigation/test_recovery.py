@@ -1,0 +1,91 @@
+"""Recovery of a stuck robot: back up along the way it came, then the stage starts again."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_arbitration import Scripted, frame
+
+from omnideep.navigation.arbitration import Arbiter, ArbiterConfig, TripletBehavior
+from omnideep.navigation.recovery import PathHistory, Retreat, RetreatConfig, retreat_control, retreat_target
+from omnideep.sim.robot import unicycle_step
+
+
+def test_the_target_is_the_newest_path_point_far_enough_back():
+    path = np.array([[0.0, 0.0], [0.3, 0.0], [0.6, 0.0], [0.9, 0.0], [1.0, 0.0]])
+    np.testing.assert_allclose(retreat_target(path, np.array([1.0, 0.0]), 0.5), [0.3, 0.0])
+    assert retreat_target(path, np.array([1.0, 0.0]), 2.0) is None
+    assert retreat_target(np.zeros((0, 2)), np.zeros(2), 0.5) is None
+
+
+def test_path_history_keeps_a_point_per_spacing_moved():
+    h = PathHistory(spacing=0.1, history=3)
+    for x in (0.0, 0.05, 0.1, 0.12, 0.3, 0.5):
+        h.update(np.array([x, 0.0, 1.0]))
+    np.testing.assert_allclose(h.points[:, 0], [0.1, 0.3, 0.5])  # 0.0 dropped (history 3)
+
+
+def test_reverse_control_backs_towards_the_target_rear_first():
+    straight = retreat_control(np.array([1.0, 0.0, 0.0]), np.array([0.5, 0.0]))
+    assert straight.v == pytest.approx(-RetreatConfig().speed) and straight.w == pytest.approx(0.0, abs=1e-12)
+    # the target behind and to the left (seen from the rear: to its right): the rear turns
+    # towards it, i.e. the robot turns clockwise while backing
+    left = retreat_control(np.array([1.0, 0.0, 0.0]), np.array([0.5, 0.1]))
+    assert left.v < 0 and left.w < 0
+    aside = retreat_control(np.array([1.0, 0.0, 0.0]), np.array([1.0, 0.5]))  # 90 deg off
+    assert aside.v == 0.0 and abs(aside.w) > 0
+
+
+class Counting(Scripted):
+    """:class:`Scripted`, counting its resets (the arbiter resets a stage when it starts)."""
+
+    def __init__(self, frames: int) -> None:
+        super().__init__(frames)
+        self.resets = 0
+
+    def reset(self) -> None:
+        super().reset()
+        self.resets += 1
+
+
+def _dead_end(config: ArbiterConfig, frames: int = 400):
+    """A stage pushing straight on along a 1 m dead end (x <= 1, no room to turn aside):
+    the robot reaches the end and stays there; returns the arbiter, the stage, the x of
+    every frame and every command."""
+    stage = Counting(frames=10_000)
+    arbiter = Arbiter([TripletBehavior("push", ("corridor",), lambda: [stage], None)], config)
+    pose, xs, commands = np.zeros(3), [], []
+    for k in range(frames):
+        command, _ = arbiter.step(frame(0.2 * k, odom=pose))
+        commands.append(command)
+        xs.append(pose[0])
+        if arbiter.finished:
+            break
+        new = unicycle_step(pose, command.v, command.w, 0.2)
+        ok = -0.5 <= new[0] <= 1.0 and abs(new[1]) <= 0.05
+        pose = new if ok else unicycle_step(pose, 0.0, command.w, 0.2)
+    return arbiter, stage, np.array(xs), commands
+
+
+def test_a_stuck_stage_backs_up_along_its_path_once_then_fails():
+    arbiter, stage, xs, commands = _dead_end(ArbiterConfig(recoveries=1, retreat_distance=0.5))
+    (result,) = arbiter.results
+    assert result.status == "failed" and "stuck" in result.message
+    back = [k for k, c in enumerate(commands) if c.v < 0]
+    assert back, "never backed up"
+    assert xs[: back[0] + 1].max() == pytest.approx(1.0, abs=0.07)  # stuck at the dead end
+    assert 0.4 <= xs[back[-1] + 1] <= 0.6  # backed up about 0.5 m along the way it came
+    assert stage.resets == 2  # and the stage started again from there
+    # without recoveries it fails at the first stuck, never reversing
+    arbiter0, stage0, _, commands0 = _dead_end(ArbiterConfig(recoveries=0))
+    assert arbiter0.results[0].status == "failed" and all(c.v >= 0 for c in commands0)
+    assert stage0.resets == 1 and arbiter0.results[0].frames < result.frames
+
+
+def test_retreat_gives_up_after_max_frames():
+    r = Retreat(RetreatConfig(max_frames=3, distance=0.5))
+    assert r.start(np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([1.0, 0.0, math.pi / 2]))
+    outs = [r.step(np.array([1.0, 0.0, math.pi / 2])) for _ in range(5)]
+    assert all(o is not None for o in outs[:3]) and outs[3] is None and not r.active
