@@ -9,7 +9,13 @@ import pytest
 from test_arbitration import Scripted, frame
 
 from omnideep.navigation.arbitration import Arbiter, ArbiterConfig, TripletBehavior
-from omnideep.navigation.recovery import PathHistory, Retreat, RetreatConfig, retreat_control, retreat_target
+from omnideep.navigation.recovery import (
+    PathHistory,
+    Retreat,
+    RetreatConfig,
+    retreat_control,
+    retreat_target,
+)
 from omnideep.sim.robot import unicycle_step
 
 
