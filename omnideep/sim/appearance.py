@@ -1107,33 +1107,35 @@ def _light_pairs(
     if triangle is None or whole == 0:
         return None, None
 
-    def rows(a: np.ndarray) -> np.ndarray:  # (whole,) -> (whole / 16, 2 rows, 8)
-        return a[:whole].reshape(-1, 2, 8)
-
-    def close(a: tuple, b: tuple) -> np.ndarray:  # same triangle, near points
-        same = rows(triangle)[a] == rows(triangle)[b]
+    def close(a: slice, b: slice) -> np.ndarray:  # hits b read hits a: same triangle, near
+        same = triangle[a] == triangle[b]
         gap = np.zeros(same.shape, np.float32)
         for k in range(3):
-            d = rows(p[k])[a] - rows(p[k])[b]
+            d = p[k][a] - p[k][b]
             d *= d
             gap += d
-        reach = rows(t)[b] * np.float32(_PAIR_REACH)
+        reach = t[b] * np.float32(_PAIR_REACH)
         reach += np.float32(0.01)
         reach *= reach
         same &= gap < reach
         return same
 
-    even, odd = np.s_[..., 0::2], np.s_[..., 1::2]
-    top, below = np.s_[:, 0, 0::2], np.s_[:, 1, 0::2]
-    down = close(top, below)  # even hits of the second row read the one 8 before
-    right = close(even, odd)  # odd hits read the one before
+    # both relations over long flat stride-2 slices (numpy's fast loops), reshaped to
+    # (whole / 16, 8) with hit 16 j + 2 c (+ 1) at column c
+    right = close(slice(0, whole, 2), slice(1, whole, 2)).reshape(-1, 8)  # odd: the one before
+    # even hits i = 16 j + 8 + 2 c (c < 4) of a second row read hit i - 8 (columns 4..7 of the
+    # shifted slices pair a second row with the next first row: dropped)
+    down = np.zeros((whole // 16, 8), bool)
+    down.ravel()[: whole // 2 - 4] = close(slice(0, whole - 8, 2), slice(8, whole, 2))
+    down = down[:, :4]
     source = np.arange(m)  # the hit whose lighting each hit reads
-    src = rows(source)
-    np.copyto(src[below], src[top], where=down)
-    np.copyto(src[odd], src[even], where=right)
+    src = source[:whole].reshape(-1, 16)
+    np.copyto(src[:, 8:16:2], src[:, 0:8:2], where=down)
+    np.copyto(src[:, 1::2], src[:, 0::2], where=right)
     lit = np.ones(m, bool)
-    np.logical_not(down, out=rows(lit)[below])
-    np.logical_not(right, out=rows(lit)[odd])
+    rows = lit[:whole].reshape(-1, 16)
+    np.logical_not(down, out=rows[:, 8:16:2])
+    np.logical_not(right, out=rows[:, 1::2])
     lead = np.flatnonzero(lit)
     if len(lead) == m:
         return None, None

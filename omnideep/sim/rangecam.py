@@ -255,6 +255,13 @@ class RangeCameraGeometry:
         """``(3, H*W)`` float32 :attr:`rays_robot` as contiguous component rows."""
         return np.ascontiguousarray(self.rays_robot.T)
 
+    @functools.cached_property
+    def ray_of_pixel(self) -> np.ndarray:
+        """``(H*W,)`` int64 the ray of each row-major pixel (the inverse of :attr:`pixel_index`)."""
+        inverse = np.empty_like(self.pixel_index)
+        inverse[self.pixel_index] = np.arange(len(inverse))
+        return inverse
+
 
 @functools.lru_cache(maxsize=8)
 def range_camera_geometry(config: RangeCameraConfig) -> RangeCameraGeometry:
@@ -335,7 +342,10 @@ def render_range_camera(
     sigma += np.float32(config.noise_b)
     sigma *= finite
     sigma += np.float32(config.noise_a)
-    noisy = standard_normal_table(rng, len(depth))
+    # one draw of 2 x 16 random bits per ray: a normal quantile (standard_normal_table's)
+    # and the random dropout (a 1 / 65536 grid of uniform values)
+    bits = random_bytes(rng, 4 * len(depth)).view(np.uint16)
+    noisy = np.take(_NORMAL_QUANTILES, bits[: len(depth)])
     noisy *= sigma
     noisy += depth
     # Step 5: dropouts.
@@ -360,8 +370,7 @@ def render_range_camera(
     keep = (depth >= config.min_range) & (depth <= config.max_range)  # False for misses
     keep &= cos_inc >= np.float32(math.cos(math.radians(config.max_incidence_deg)))
     keep &= signal >= np.float32(config.min_signal)
-    keep &= rng.random(len(depth), dtype=np.float32) >= np.float32(config.dropout_rate)
+    keep &= bits[len(depth) :] >= min(round(config.dropout_rate * 65536.0), 65536)
     np.maximum(noisy, np.float32(1e-3), out=noisy)
-    out = np.empty(config.height * config.width, np.float32)
-    out[geometry.pixel_index] = np.where(keep, noisy, np.float32(0.0))
-    return out.reshape(config.height, config.width)
+    np.copyto(noisy, np.float32(0.0), where=~keep)
+    return np.take(noisy, geometry.ray_of_pixel).reshape(config.height, config.width)

@@ -78,6 +78,14 @@ def test_dropouts_occur_at_the_configured_rate(hall):
     assert (depth == 0).mean() == pytest.approx(0.2, abs=0.01)
 
 
+def test_dropout_rates_zero_and_one_are_exact(hall):
+    pose = np.array([20.0, 20.0, 0.0])
+    for rate, zeros in ((0.0, 0.0), (1.0, 1.0)):
+        cfg = RangeCameraConfig.pmd(**{**CLEAN, "dropout_rate": rate}, max_range=30.0)
+        depth = render_range_camera(hall, pose, cfg, np.random.default_rng(4))
+        assert (depth == 0).mean() == zeros
+
+
 def test_noise_grows_with_distance(hall):
     cfg = RangeCameraConfig.pmd(
         dropout_rate=0.0, min_signal=0.0, max_range=30.0, noise_a=0.002, noise_b=0.0, noise_c=0.004
