@@ -552,7 +552,7 @@ class Arbiter:
         # Step 3: the stage, with obstacle avoidance above it (unless the behavior loops).
         stage = self._stages[self._stage]
         if self.retreat.active:
-            back = self.retreat.step(percept.odometry)
+            back = self.retreat.step(percept.odometry, percept.time)
             if back is not None:
                 return self._report(percept, "running", f"{stage.name}: backing up", back)
             # Backed up: the stage starts again from there.
@@ -580,7 +580,7 @@ class Arbiter:
         ):
             self._recoveries += 1
             self.progress.reset()
-            back = self.retreat.step(percept.odometry)
+            back = self.retreat.step(percept.odometry, percept.time)
             assert back is not None
             return self._report(percept, "running", f"{stage.name}: {stuck}; backing up", back)
         if stuck is not None:

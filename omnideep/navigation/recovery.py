@@ -15,13 +15,16 @@ Steps per frame:
    ``spacing`` metres since the last point kept;
 2. **target** (:func:`retreat_target`): the newest recorded point at least ``distance``
    metres from where the robot is stuck;
-3. **reverse** (:func:`retreat_control`): back towards it, the robot's rear turned to it::
+3. **reverse** (:func:`retreat_control`): back along the recorded points to it (towards
+   the one after the last within ``lookahead``, never one already passed), the robot's
+   rear turned to that point::
 
        e = wrap(atan2(t - p) - (theta + pi))
        w = clip(k_heading e, -w_max, w_max)
        v = -speed (1 - |e| / max_heading)   (0, a turn in place, when |e| >= max_heading)
 
-   until within ``tolerance`` of the target or after ``max_frames`` frames.
+   until within ``tolerance`` of the target, after ``max_frames`` frames, or as soon as
+   the odometry does not follow a reverse command (something behind the robot).
 """
 
 from __future__ import annotations
@@ -51,17 +54,20 @@ class RetreatConfig:
         k_heading: turn-rate gain on the rear's heading error, 1/s.
         max_heading: a rear heading error at or above this turns in place, radians.
         tolerance: the retreat ends this near its target, metres.
+        lookahead: the robot backs towards the recorded point after the last one within
+            this distance, metres (it follows the way it came, not the chord to the target).
         max_frames: the retreat ends after this many frames whatever it reached.
         spacing: the path keeps a point each time the robot moved this far, metres.
         history: path points kept (the newest).
     """
 
     distance: float = 0.5
-    speed: float = 0.15
-    k_heading: float = 1.5
+    speed: float = 0.1
+    k_heading: float = 2.5
     max_heading: float = math.radians(30.0)
     tolerance: float = 0.08
-    max_frames: int = 40
+    lookahead: float = 0.08
+    max_frames: int = 60
     spacing: float = 0.02
     history: int = 500
 
@@ -74,6 +80,7 @@ class RetreatConfig:
                 "k_heading": self.k_heading > 0,
                 "max_heading": 0 < self.max_heading <= math.pi,
                 "tolerance": self.tolerance > 0,
+                "lookahead": self.lookahead > 0,
                 "max_frames": self.max_frames >= 1,
                 "spacing": self.spacing > 0,
                 "history": self.history >= 2,
@@ -171,32 +178,66 @@ class Retreat:
         self.config = config
         self.limits = limits
         self.target: np.ndarray | None = None
+        self._route = np.zeros((0, 2))
+        self._next = 0  # the route point aimed at
         self._frames = 0
+        self._last: tuple[np.ndarray, float | None, float] | None = None
 
     @property
     def active(self) -> bool:
         return self.target is not None
 
     def start(self, path: np.ndarray, odometry: np.ndarray) -> bool:
-        """Pick the target on ``path`` ``(N, 2)`` from the pose ``odometry`` ``(3,)``;
-        returns whether there is one (the retreat is active then)."""
-        self.target = retreat_target(path, np.asarray(odometry)[:2], self.config.distance)
+        """Pick the target on ``path`` ``(N, 2)`` (oldest first) from the pose ``odometry``
+        ``(3,)``; returns whether there is one (the retreat is active then). The robot then
+        follows the recorded points back to it, newest first."""
+        p = np.asarray(path, np.float64).reshape(-1, 2)
+        self.target = retreat_target(p, np.asarray(odometry)[:2], self.config.distance)
         self._frames = 0
-        return self.target is not None
+        self._last = None
+        if self.target is None:
+            self._route = np.zeros((0, 2))
+            return False
+        far = np.flatnonzero(np.hypot(*(p - np.asarray(odometry, np.float64)[:2]).T) >= self.config.distance)
+        self._route = p[far[-1] :][::-1].copy()  # the newest point first, the target last
+        self._next = 0
+        return True
 
     def cancel(self) -> None:
         """End the retreat (the behavior ended)."""
         self.target = None
 
-    def step(self, odometry: np.ndarray) -> Command | None:
-        """This frame's command, or None once the target is reached or time is up (the
-        retreat is then inactive)."""
+    def step(self, odometry: np.ndarray, time: float | None = None) -> Command | None:
+        """This frame's command, or None once the target is reached, time is up, or the
+        robot is held (it did not follow the last reverse command: something behind it);
+        the retreat is then inactive.
+
+        Args:
+            odometry: ``(3,)`` the robot's pose, metres and radians.
+            time: the frame's time, seconds (for the held check; None skips it).
+        """
         if self.target is None:
             return None
+        c = self.config
         self._frames += 1
         o = np.asarray(odometry, np.float64)
-        reached = math.hypot(*(self.target - o[:2])) <= self.config.tolerance
-        if reached or self._frames > self.config.max_frames:
+        held = False
+        if self._last is not None and time is not None:
+            last_o, last_t, last_v = self._last
+            dt = float(time) - last_t
+            if last_v < -0.05 and dt > 0:
+                held = math.hypot(*(o[:2] - last_o[:2])) < 0.3 * abs(last_v) * dt
+        reached = math.hypot(*(self.target - o[:2])) <= c.tolerance
+        if reached or held or self._frames > c.max_frames:
             self.target = None
             return None
-        return retreat_control(o, self.target, self.config, self.limits)
+        # pursue the recorded path backwards: past the last point within the look-ahead
+        # (never back to points already passed)
+        d = np.hypot(*(self._route[self._next :] - o[:2]).T)
+        within = np.flatnonzero(d <= c.lookahead)
+        if len(within):
+            self._next = min(self._next + int(within[-1]) + 1, len(self._route) - 1)
+        aim = self._route[self._next]
+        command = retreat_control(o, aim, c, self.limits)
+        self._last = (o.copy(), None if time is None else float(time), command.v)
+        return command

@@ -57,8 +57,8 @@ class Counting(Scripted):
 
 
 def _dead_end(config: ArbiterConfig, frames: int = 400):
-    """A stage pushing straight on along a 1 m dead end (x <= 1, no room to turn aside):
-    the robot reaches the end and stays there; returns the arbiter, the stage, the x of
+    """A stage pushing straight on along a 1 m dead end (x <= 1; its last 0.15 m too narrow
+    to move aside in): the robot reaches the end and stays there; returns the arbiter, the stage, the x of
     every frame and every command."""
     stage = Counting(frames=10_000)
     arbiter = Arbiter([TripletBehavior("push", ("corridor",), lambda: [stage], None)], config)
@@ -70,7 +70,7 @@ def _dead_end(config: ArbiterConfig, frames: int = 400):
         if arbiter.finished:
             break
         new = unicycle_step(pose, command.v, command.w, 0.2)
-        ok = -0.5 <= new[0] <= 1.0 and abs(new[1]) <= 0.05
+        ok = -0.5 <= new[0] <= 1.0 and abs(new[1]) <= (0.05 if new[0] > 0.85 else 0.15)
         pose = new if ok else unicycle_step(pose, 0.0, command.w, 0.2)
     return arbiter, stage, np.array(xs), commands
 
@@ -95,3 +95,18 @@ def test_retreat_gives_up_after_max_frames():
     assert r.start(np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([1.0, 0.0, math.pi / 2]))
     outs = [r.step(np.array([1.0, 0.0, math.pi / 2])) for _ in range(5)]
     assert all(o is not None for o in outs[:3]) and outs[3] is None and not r.active
+
+
+def test_retreat_follows_the_recorded_path_not_the_chord_and_stops_when_held():
+    """The way came round a corner (east, then north): backing up from its end aims at the
+    recorded points, round the corner, not straight at the target; a reverse command the
+    odometry does not follow ends the retreat."""
+    path = np.array([[x, 0.0] for x in np.arange(0.0, 0.61, 0.02)] + [[0.6, y] for y in np.arange(0.02, 0.41, 0.02)])
+    pose = np.array([0.6, 0.4, math.pi / 2])  # facing north at the end of the way
+    r = Retreat(RetreatConfig(distance=0.5))
+    assert r.start(path, pose)
+    np.testing.assert_allclose(r.target, [0.3, 0.0], atol=1e-6)  # the chord would head south-west
+    first = r.step(pose, 0.0)
+    assert first.v < 0 and abs(first.w) < 0.05  # straight back south, along the recorded leg
+    held = r.step(pose, 0.2)  # the odometry did not move: held
+    assert held is None and not r.active
