@@ -17,6 +17,8 @@ The :class:`Arbiter` runs a mission (a list of them) one frame at a time:
    path along the heading the stage steers to (its turn rate times ``steer_horizon``) is
    blocked and the stage asks to move forward (a turn in place
    cannot hit anything with the robot's disc footprint, so it passes and ends a manoeuvre);
+   a stage stuck on the spot first backs the robot up along the way it came
+   (:mod:`omnideep.navigation.recovery`, ``recoveries`` times per behavior) and starts again;
 4. **end check**: after the last stage the robot stands still for ``verify_frames`` frames
    and the place recogniser's answer is compared with the commanded end places: the
    behavior *succeeded* or *failed* (also on a stage failure or after ``max_frames``).
