@@ -121,6 +121,15 @@ class PathHistory:
         return np.array(self._points, np.float64).reshape(-1, 2)
 
 
+def _target_index(path: np.ndarray, position: np.ndarray, distance: float) -> int | None:
+    """Index of the newest point of ``path`` ``(N, 2)`` at least ``distance`` from
+    ``position`` ``(2,)``, or None."""
+    if not len(path):
+        return None
+    far = np.flatnonzero(np.hypot(*(path - np.asarray(position, np.float64)[:2]).T) >= distance)
+    return None if not len(far) else int(far[-1])
+
+
 def retreat_target(path: np.ndarray, position: np.ndarray, distance: float) -> np.ndarray | None:
     """Step 2: the newest point of ``path`` at least ``distance`` from ``position``.
 
@@ -133,10 +142,8 @@ def retreat_target(path: np.ndarray, position: np.ndarray, distance: float) -> n
         ``(2,)`` the target, or None when no recorded point is that far.
     """
     p = np.asarray(path, np.float64).reshape(-1, 2)
-    if not len(p):
-        return None
-    far = np.flatnonzero(np.hypot(*(p - np.asarray(position, np.float64)[:2]).T) >= distance)
-    return None if not len(far) else p[far[-1]].copy()
+    k = _target_index(p, position, distance)
+    return None if k is None else p[k].copy()
 
 
 def retreat_control(
@@ -192,15 +199,16 @@ class Retreat:
         ``(3,)``; returns whether there is one (the retreat is active then). The robot then
         follows the recorded points back to it, newest first."""
         p = np.asarray(path, np.float64).reshape(-1, 2)
-        self.target = retreat_target(p, np.asarray(odometry)[:2], self.config.distance)
+        k = _target_index(p, np.asarray(odometry)[:2], self.config.distance)
         self._frames = 0
         self._last = None
-        if self.target is None:
+        self._next = 0
+        if k is None:
+            self.target = None
             self._route = np.zeros((0, 2))
             return False
-        far = np.flatnonzero(np.hypot(*(p - np.asarray(odometry, np.float64)[:2]).T) >= self.config.distance)
-        self._route = p[far[-1] :][::-1].copy()  # the newest point first, the target last
-        self._next = 0
+        self.target = p[k].copy()
+        self._route = p[k:][::-1].copy()  # the newest point first, the target last
         return True
 
     def cancel(self) -> None:
@@ -224,7 +232,7 @@ class Retreat:
         held = False
         if self._last is not None and time is not None:
             last_o, last_t, last_v = self._last
-            dt = float(time) - last_t
+            dt = float(time) - last_t if last_t is not None else 0.0
             if last_v < -0.05 and dt > 0:
                 held = math.hypot(*(o[:2] - last_o[:2])) < 0.3 * abs(last_v) * dt
         reached = math.hypot(*(self.target - o[:2])) <= c.tolerance
