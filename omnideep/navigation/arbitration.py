@@ -42,7 +42,7 @@ from omnideep.classes import PLACE
 from omnideep.config import check_fields, config_from_dict
 from omnideep.navigation.avoidance import AvoidanceConfig, ObstacleAvoidance, with_laser_obstacles
 from omnideep.navigation.behavior import Stage
-from omnideep.navigation.command import DEFAULT_LIMITS, STOP, Command, RobotLimits
+from omnideep.navigation.command import DEFAULT_LIMITS, STOP, Command, RobotLimits, odometry_held
 from omnideep.navigation.perception import FreeSpaceMemory, Percept
 from omnideep.navigation.recovery import PathHistory, Retreat, RetreatConfig
 from omnideep.navigation.safety import SafetyConfig, SafetySupervisor
@@ -270,21 +270,25 @@ class ProgressMonitor:
         self._yaw = float(o[2])
         self._xy.append(o[:2].copy())
         if len(self._xy) >= self.stuck_frames:
-            recent = np.stack(list(self._xy)[-self.stuck_frames :])
-            spread = float(np.max(np.hypot(*(recent - recent.mean(axis=0)).T)))
+            spread = _spread(list(self._xy)[-self.stuck_frames :])
             if spread <= self.stuck_radius:
                 return f"stuck: within {spread:.2f} m for {self.stuck_frames} frames"
         if len(self._xy) < self.frames:
             return None
         turned = abs(float(sum(self._dyaw)))
-        xy = np.stack(self._xy)
-        spread = float(np.max(np.hypot(*(xy - xy.mean(axis=0)).T)))
+        spread = _spread(self._xy)
         if turned > self.turn and spread <= self.radius:
             return (
                 f"going round in circles: turned {math.degrees(turned):.0f} deg within {spread:.2f} m "
                 f"in {self.frames} frames"
             )
         return None
+
+
+def _spread(xy: Sequence[np.ndarray]) -> float:
+    """The largest distance of the points ``xy`` (each ``(2,)``) from their centroid, metres."""
+    a = np.stack(list(xy))
+    return float(np.max(np.hypot(*(a - a.mean(axis=0)).T)))
 
 
 class BumpMemory:
@@ -335,11 +339,11 @@ class BumpMemory:
         self._frame += 1
         self.points = [(p, k) for p, k in self.points if self._frame - k < self.frames]
         held = False
-        if self._last is not None and commanded_v is not None and commanded_v >= self.min_speed:
+        if self._last is not None and commanded_v is not None:
             last, last_time = self._last
-            dt = float(time) - last_time
-            moved = math.hypot(*(o[:2] - last[:2]))
-            if dt > 0 and moved < self.ratio * commanded_v * dt:
+            if odometry_held(
+                last, o, commanded_v, float(time) - last_time, ratio=self.ratio, min_speed=self.min_speed
+            ):
                 yaw = float(last[2])
                 point = last[:2] + self.distance * np.array([math.cos(yaw), math.sin(yaw)])
                 self.points.append((point, self._frame))
@@ -562,11 +566,8 @@ class Arbiter:
             self.avoidance.reset()
             self.progress.reset()
         stuck = self.progress.update(percept.odometry)
-        if (
-            stuck is not None
-            and stuck.startswith("stuck")
-            and getattr(stage, "stuck_is_done", False)
-        ):
+        on_the_spot = stuck is not None and stuck.startswith("stuck")  # not a loop
+        if on_the_spot and getattr(stage, "stuck_is_done", False):
             # A stage that only carries the robot on (out of a doorway, into the place) ends
             # where it got to; the end check decides.
             self.progress.reset()
@@ -575,8 +576,7 @@ class Arbiter:
                 self._places.clear()
             return self._report(percept, "running", f"{stage.name}: {stuck}", STOP)
         if (
-            stuck is not None
-            and stuck.startswith("stuck")
+            on_the_spot
             and self._recoveries < self.config.recoveries
             and self.retreat.start(self.path.points, percept.odometry)
         ):

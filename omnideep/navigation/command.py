@@ -12,13 +12,13 @@ curvature ``w / v`` is kept.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from omnideep.config import check_fields, config_from_dict
 
-__all__ = ["Command", "RobotLimits", "DEFAULT_LIMITS", "STOP", "saturate"]
+__all__ = ["Command", "RobotLimits", "DEFAULT_LIMITS", "STOP", "saturate", "odometry_held"]
 
 
 @dataclass(frozen=True)
@@ -80,3 +80,21 @@ def saturate(v: float, w: float, limits: RobotLimits) -> Command:
     w = float(w)
     scale = min(1.0, limits.v_max / v if v > 0 else 1.0, limits.w_max / abs(w) if w else 1.0)
     return Command(v * scale, w * scale)
+
+
+def odometry_held(
+    previous: Sequence[float],
+    now: Sequence[float],
+    speed: float,
+    dt: float,
+    *,
+    ratio: float = 0.3,
+    min_speed: float = 0.05,
+) -> bool:
+    """Whether the odometry did not follow a command: it moved less than ``ratio speed dt``
+    from ``previous`` to ``now`` (poses ``(x, y, ...)``, metres) after a command of
+    ``speed`` m/s (its magnitude, ``>= min_speed``) for ``dt > 0`` seconds; the robot was
+    held (a bumper from odometry)."""
+    if not (speed >= min_speed and dt > 0):
+        return False
+    return math.hypot(float(now[0]) - float(previous[0]), float(now[1]) - float(previous[1])) < ratio * speed * dt

@@ -31,14 +31,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from omnideep.config import check_fields, config_from_dict
-from omnideep.navigation.command import DEFAULT_LIMITS, Command, RobotLimits
+from omnideep.config import check_fields
+from omnideep.navigation.command import DEFAULT_LIMITS, Command, RobotLimits, odometry_held
 from omnideep.sim.robot import wrap_angle
 
 __all__ = ["RetreatConfig", "PathHistory", "retreat_target", "retreat_control", "Retreat"]
@@ -87,10 +85,6 @@ class RetreatConfig:
             },
         )
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, source: str = "retreat") -> RetreatConfig:
-        return config_from_dict(cls, data, source=source)
-
 
 class PathHistory:
     """The robot's recent path in the odometry frame (step 1).
@@ -105,9 +99,6 @@ class PathHistory:
             raise ValueError(f"PathHistory needs spacing > 0 and history >= 2, got {spacing}, {history}")
         self.spacing = float(spacing)
         self._points: deque[np.ndarray] = deque(maxlen=int(history))
-
-    def clear(self) -> None:
-        self._points.clear()
 
     def update(self, odometry: np.ndarray) -> None:
         """Record the odometry pose ``(3,)`` if it moved ``spacing`` from the last point."""
@@ -232,9 +223,8 @@ class Retreat:
         held = False
         if self._last is not None and time is not None:
             last_o, last_t, last_v = self._last
-            dt = float(time) - last_t if last_t is not None else 0.0
-            if last_v < -0.05 and dt > 0:
-                held = math.hypot(*(o[:2] - last_o[:2])) < 0.3 * abs(last_v) * dt
+            if last_t is not None and last_v < 0:
+                held = odometry_held(last_o, o, -last_v, float(time) - last_t)
         reached = math.hypot(*(self.target - o[:2])) <= c.tolerance
         if reached or held or self._frames > c.max_frames:
             self.target = None
