@@ -306,12 +306,12 @@ def _run_onnx(args: argparse.Namespace) -> int:
 def _run_metric(args: argparse.Namespace) -> int:
     from rich.progress import Progress
 
+    from omnideep.commands.run import config_path
     from omnideep.io import atomic_write_text
     from omnideep.runtime.config import load_run_config
     from omnideep.runtime.metric_study import metric_study
 
-    default = Path("configs/run/default.yaml")
-    path = args.config if args.config is not None else (default if default.is_file() else None)
+    path = config_path(args.config)
     try:
         config = load_run_config(path)
         with Progress(transient=True) as bar:
@@ -338,12 +338,12 @@ def _run_metric(args: argparse.Namespace) -> int:
 def _run_runs(args: argparse.Namespace) -> int:
     from rich.progress import Progress
 
+    from omnideep.commands.run import config_path
     from omnideep.io import atomic_write_text
     from omnideep.runtime.benchmark import bench_runs
     from omnideep.runtime.config import load_run_config
 
-    default = Path("configs/run/default.yaml")
-    path = args.config if args.config is not None else (default if default.is_file() else None)
+    path = config_path(args.config)
     try:
         config = load_run_config(path, perception=args.perception)
         with Progress(transient=True) as bar:

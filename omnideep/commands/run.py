@@ -17,6 +17,14 @@ from pathlib import Path
 DEFAULT_CONFIG = Path("configs/run/default.yaml")
 
 
+def config_path(given: Path | None) -> Path | None:
+    """The run config to read: ``given``, else :data:`DEFAULT_CONFIG` when it exists
+    (run from the repository), else None (the built-in defaults)."""
+    if given is not None:
+        return given
+    return DEFAULT_CONFIG if DEFAULT_CONFIG.is_file() else None
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, default=None,
                         help=f"run config YAML (default: {DEFAULT_CONFIG} when present, else the built-in defaults)")
@@ -39,10 +47,9 @@ def run(args: argparse.Namespace) -> int:
     from omnideep.runtime.config import load_run_config
     from omnideep.runtime.job import run_job
 
-    config_path = args.config if args.config is not None else (DEFAULT_CONFIG if DEFAULT_CONFIG.is_file() else None)
     try:
         config = load_run_config(
-            config_path, mission=args.mission, perception=args.perception, model=args.model, seed=args.seed,
+            config_path(args.config), mission=args.mission, perception=args.perception, model=args.model, seed=args.seed,
             max_steps=args.max_steps, localisation_steps=args.localisation_steps, particles=args.particles,
             localisation_drive=args.localisation_drive,
         )
