@@ -40,7 +40,7 @@ def collect_pairs(
         floor_pixels,
         laser_targets,
     )
-    from omnideep.runtime.perception import OnnxPerception, softmax
+    from omnideep.runtime.perception import OnnxPerception
     from omnideep.sim.building import generate_building
     from omnideep.sim.laser import laser_azimuths
     from omnideep.sim.simulator import Simulator
@@ -68,7 +68,7 @@ def collect_pairs(
             k = int(rng.integers(len(wp)))
             pose = np.array([wp[k, 0], wp[k, 1], rng.uniform(-math.pi, math.pi)])
             frame = sim.render(pose, odometry=np.zeros(3), time=0.0, index=done, rng=rng.spawn(1)[0])
-            p_floor = softmax(perception.outputs(frame)["freespace"], axis=0)[1]
+            p_floor = perception.floor_probability(perception.outputs(frame))
             az, dist = laser_targets(
                 np.asarray(frame.laser), azimuths, mount_x=rig.laser.mount_x, max_range=rig.laser.max_range
             )

@@ -103,13 +103,18 @@ class OnnxPerception:
         """The network's per-frame outputs, batch axis dropped."""
         return _unbatch(self.model(np.asarray(frame.omni_rgb)))
 
+    def floor_probability(self, outputs: Mapping[str, np.ndarray]) -> np.ndarray:
+        """``(H, W)`` float32 ``P(floor)`` per omni pixel from :meth:`outputs`' ``freespace``
+        logits, shifted by the decision threshold (0.5 stands for ``free_threshold``)."""
+        logits = np.asarray(outputs["freespace"], np.float32)
+        return sigmoid(logits[1] - logits[0] - self._floor_bias)
+
     def percept(self, frame: Frame) -> Percept:
         out = self.outputs(frame)
         self.last = out
         free = None
         if "freespace" in out:
-            logits = np.asarray(out["freespace"], np.float32)
-            p_floor = sigmoid(logits[1] - logits[0] - self._floor_bias)
+            p_floor = self.floor_probability(out)
             bev = cv2.remap(p_floor, self._map_x, self._map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
             free = np.where(self._valid, bev, np.float32(np.nan)).astype(np.float32)
         place = softmax(out["place"], axis=0) if "place" in out else None
