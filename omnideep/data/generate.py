@@ -120,6 +120,7 @@ class DatasetPlan:
 
 def generator_info() -> dict[str, str]:
     """The generator's name and the versions its output depends on."""
+    import numba
     import open3d
 
     def version(dist: str) -> str:
@@ -133,6 +134,7 @@ def generator_info() -> dict[str, str]:
         "version": version("omnideep"),
         "numpy": np.__version__,
         "open3d": open3d.__version__,
+        "numba": numba.__version__,  # the shading kernels' libm
     }
 
 

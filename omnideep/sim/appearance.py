@@ -6,8 +6,8 @@ seed (:class:`MaterialTable`); :attr:`omnideep.sim.scene.MeshPart.material` inde
 table. :func:`shade` turns the hits of a batch of rays into linear RGB radiance:
 
 1. **albedo**: each material's texture family is a function of the 3D hit point and its
-   normal, evaluated vectorised (tiles with grout, wood planks, carpet, speckled linoleum,
-   concrete, paint, brick, panels, wood grain, brushed metal, posters, ...);
+   normal (tiles with grout, wood planks, carpet, speckled linoleum, concrete, paint,
+   brick, panels, wood grain, brushed metal, posters, ...);
 2. **direct light**: the two nearest ceiling lights of the hit's region (looked up in a
    coarse raster), each with distance fall-off and a downward emission lobe;
 3. **shadows**: floor hits read a floor shadow map baked once per building (two shadow
@@ -24,6 +24,10 @@ triangle share them: the omni camera's rays come in 8 x 8 pixel tiles, and light
 computed about once per 2 x 2 pixels (:func:`_light_pairs`); albedo and highlights stay per
 hit.
 
+The per-hit work is compiled (numba ``njit`` kernels, cached under ``__pycache__``): one
+loop over the hits per step (pairs, irradiance, shadow rays, albedo, radiance), in float32
+like the numpy passes they replaced.
+
 Styles: :data:`TRAIN_STYLES` (``office``, ``lab``, ``school``) and :data:`HELD_OUT_STYLES`
 (``hospital``, ``warehouse``, the shift split). The two groups share no texture family and no
 palette colour (tests/sim/test_appearance.py checks both).
@@ -31,13 +35,13 @@ palette colour (tests/sim/test_appearance.py checks both).
 
 from __future__ import annotations
 
-import functools
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -503,214 +507,165 @@ def _noise_tables() -> tuple[np.ndarray, np.ndarray]:
 _WHITE, _SMOOTH = _noise_tables()
 
 
-def _hash(i: np.ndarray, j: np.ndarray, salt: int = 0) -> np.ndarray:
-    """Per-cell pseudo-random numbers in [0, 1) from integer-valued cell indices ``i, j``
-    (a periodic white-noise table, period 1024 cells)."""
-    ii = (i.astype(np.int32) + salt * 131) & _LUT_MASK
-    jj = (j.astype(np.int32) + salt * 71) & _LUT_MASK
-    return np.take(_WHITE, (jj << _LUT_BITS) | ii)
+# The texture functions below are compiled kernels (numba) evaluated per hit, in float32
+# like the numpy passes they replace: every constant is a float32 (``_f``), so that no
+# operation widens to float64 unless written so.
+_f = np.float32
 
 
-def _value_noise(u: np.ndarray, v: np.ndarray, salt: int = 0) -> np.ndarray:
-    """Smooth noise in [0, 1) with unit feature size (a smoothstep-interpolated lattice
-    baked into a table, sampled at 1/16 of a feature)."""
-    ii = ((u * _SMOOTH_TEXELS).astype(np.int32) + salt * 131) & _LUT_MASK
-    jj = ((v * _SMOOTH_TEXELS).astype(np.int32) + salt * 71) & _LUT_MASK
-    return np.take(_SMOOTH, (jj << _LUT_BITS) | ii)
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _hash_cell(i, j, salt):
+    """The entry of the white-noise table :data:`_WHITE` (period 1024 cells) that gives
+    integer-valued float32 cell ``(i, j)`` its pseudo-random number in [0, 1)."""
+    ii = (np.int32(i) + salt * 131) & _LUT_MASK
+    jj = (np.int32(j) + salt * 71) & _LUT_MASK
+    return (jj << _LUT_BITS) | ii
 
 
-def _mix(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
-    return a + (b - a) * w
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _noise_cell(u, v, salt):
+    """The entry of the smooth-noise table :data:`_SMOOTH` (a smoothstep-interpolated
+    lattice of unit feature size, sampled at 1/16 of a feature) at float32 ``(u, v)``."""
+    ii = (np.int32(u * _f(_SMOOTH_TEXELS)) + salt * 131) & _LUT_MASK
+    jj = (np.int32(v * _f(_SMOOTH_TEXELS)) + salt * 71) & _LUT_MASK
+    return (jj << _LUT_BITS) | ii
 
 
-class _Texel:
-    """What a texture function sees for its hits (all arrays with ``n`` rows).
-
-    ``u`` (metres along the surface: x or y), ``v`` (y on floors, z on walls), ``z`` (height of
-    the hit point, metres), ``horizontal`` (bool: floor/ceiling/table tops) and ``salt`` (int:
-    the material index, which decorrelates materials) are given; the material's ``base`` and
-    ``accent`` colours (``(3, n)`` planar RGB), ``scale`` and ``axis`` (0/1: the orientation of
-    planks on floors) are gathered on first use (most families read few of them).
-    """
-
-    def __init__(
-        self,
-        table: _MaterialArrays,
-        salt: np.ndarray,
-        u: np.ndarray,
-        v: np.ndarray,
-        z: np.ndarray,
-        horizontal: np.ndarray,
-    ) -> None:
-        self.table, self.salt = table, salt
-        self.u, self.v, self.z, self.horizontal = u, v, z, horizontal
-
-    @functools.cached_property
-    def base(self) -> np.ndarray:
-        return np.take(self.table.base, self.salt, axis=1)
-
-    @functools.cached_property
-    def accent(self) -> np.ndarray:
-        return np.take(self.table.accent, self.salt, axis=1)
-
-    @functools.cached_property
-    def scale(self) -> np.ndarray:
-        return np.take(self.table.scale, self.salt)
-
-    @functools.cached_property
-    def axis(self) -> np.ndarray:
-        return np.take(self.table.axis, self.salt)
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _mix(a, b, w):
+    """``a + (b - a) w`` per channel of RGB triples ``a, b``."""
+    return (a[0] + (b[0] - a[0]) * w, a[1] + (b[1] - a[1]) * w, a[2] + (b[2] - a[2]) * w)
 
 
-def _tex_plain(t: _Texel) -> np.ndarray:
-    return t.base
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _times(a, w):
+    """RGB triple ``a`` times ``w``."""
+    return (a[0] * w, a[1] * w, a[2] * w)
 
 
-def _tex_paint(t: _Texel) -> np.ndarray:
-    n = _value_noise(t.u * 1.7, t.v * 1.7, 3)
-    return t.base * (0.95 + 0.08 * n)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _albedo_rows(white, smooth, family, base, accent, scale, axis, rows, material, p, n, out):
+    """Procedural albedo in [0, 1] of the hits at ``rows`` ``(m,)`` of ``material`` ``(N,)``,
+    planar points ``p`` and normals ``n`` ``(3, N)``, into the same columns of ``out``
+    ``(3, N)`` (float32 throughout, as the numpy passes this replaced).
 
-
-def _grid(u: np.ndarray, v: np.ndarray, su: np.ndarray, sv: np.ndarray):
-    """Cell indices and in-cell offsets (metres) of a grid of ``su x sv`` cells."""
-    iu, iv = np.floor(u / su), np.floor(v / sv)
-    return iu, iv, u - iu * su, v - iv * sv
-
-
-def _tex_tiles(t: _Texel) -> np.ndarray:
-    iu, iv, fu, fv = _grid(t.u, t.v, t.scale, t.scale)
-    g = np.float32(0.006)  # grout width, metres
-    grout = (fu < g) | (fv < g)
-    tone = 0.9 + 0.18 * _hash(iu, iv, 7)
-    checker = ((iu + iv) % 2 == 0) & (t.salt % 3 == 0)  # some tile floors alternate colours
-    col = np.where(checker, t.base * 0.8, t.base) * tone
-    return np.where(grout, t.accent, col)
-
-
-def _tex_planks(t: _Texel) -> np.ndarray:
-    turn = t.horizontal & (t.axis == 1)  # planks along y instead of x
-    pu, pv = np.where(turn, t.v, t.u), np.where(turn, t.u, t.v)
-    w = t.scale
-    row = np.floor(pv / w)
-    length = w * 9.0
-    shift = _hash(row, row, 11) * length
-    col = np.floor((pu + shift) / length)
-    tone = _hash(row, col, 5)
-    grain = 0.5 + 0.5 * np.sin(pu * 23.0 + 6.0 * np.sin(pv * 31.0 + row))
-    seam = ((pv - row * w) < 0.004) | (((pu + shift) - col * length) < 0.006)
-    col_rgb = _mix(t.base, t.accent, 0.55 * tone + 0.25 * grain)
-    return np.where(seam, t.accent * 0.5, col_rgb)
-
-
-def _tex_carpet(t: _Texel) -> np.ndarray:
-    fine = _hash(np.floor(t.u * 250.0), np.floor(t.v * 250.0), 2)
-    tile = _hash(np.floor(t.u / t.scale), np.floor(t.v / t.scale), 9)
-    w = 0.45 * fine + 0.25 * tile
-    return _mix(t.base, t.accent, w) * (0.9 + 0.1 * fine)
-
-
-def _tex_ceiling_tiles(t: _Texel) -> np.ndarray:
-    _, _, fu, fv = _grid(t.u, t.v, t.scale, t.scale)
-    bar = (fu < 0.025) | (fv < 0.025)
-    dots = _hash(np.floor(t.u * 120.0), np.floor(t.v * 120.0), 4) > 0.85
-    col = t.base * np.where(dots, 0.85, 1.0)
-    return np.where(bar, t.accent, col)
-
-
-def _tex_panels(t: _Texel) -> np.ndarray:
-    _, _, fu, _ = _grid(t.u, t.v, t.scale, t.scale)
-    seam = fu < 0.01
-    wainscot = t.z < 0.9
-    rail = (t.z > 0.9) & (t.z < 0.95)
-    col = np.where(wainscot, t.accent, t.base)
-    col = np.where(rail, t.accent * 0.6, col)
-    return np.where((seam & ~t.horizontal), col * 0.6, col)
-
-
-def _tex_wood_grain(t: _Texel) -> np.ndarray:
-    along = np.where(t.horizontal, t.u, t.v)
-    across = np.where(t.horizontal, t.v, t.u)
-    grain = 0.5 + 0.5 * np.sin(across / t.scale + 2.5 * np.sin(along * 2.1 + across * 3.0))
-    return _mix(t.base, t.accent, 0.6 * grain)
-
-
-def _tex_poster_blocks(t: _Texel) -> np.ndarray:
-    iu, iv, _, _ = _grid(t.u, t.v, t.scale, t.scale * 1.3)
-    h = _hash(iu, iv, 13)
-    col = np.where((h < 0.4), t.base, np.where((h < 0.7), t.accent, 0.85))
-    return col.astype(np.float32)
-
-
-def _tex_linoleum(t: _Texel) -> np.ndarray:
-    s = _hash(np.floor(t.u * 300.0), np.floor(t.v * 300.0), 17)
-    n = _value_noise(t.u * 0.8, t.v * 0.8, 19)
-    col = t.base * (0.94 + 0.1 * n)
-    col = np.where((s > 0.86), t.accent, col)
-    return np.where((s > 0.96), 0.9 - 0.3 * t.accent, col)
-
-
-def _tex_concrete(t: _Texel) -> np.ndarray:
-    n = 0.6 * _value_noise(t.u * 1.3, t.v * 1.3, 23) + 0.4 * _value_noise(t.u * 7.0, t.v * 7.0, 29)
-    speck = _hash(np.floor(t.u * 200.0), np.floor(t.v * 200.0), 31)
-    _, _, fu, fv = _grid(t.u, t.v, t.scale, t.scale)
-    joint = ((fu < 0.01) | (fv < 0.01)) & t.horizontal
-    col = _mix(t.accent, t.base, 0.35 + 0.65 * n) * (0.93 + 0.1 * speck)
-    return np.where(joint, t.accent * 0.5, col)
-
-
-def _tex_brick(t: _Texel) -> np.ndarray:
-    bw = t.scale
-    bh = bw * 0.3
-    row = np.floor(t.v / bh)
-    u = t.u + (row % 2) * bw * 0.5
-    col = np.floor(u / bw)
-    mortar = ((t.v - row * bh) < 0.01) | ((u - col * bw) < 0.01)
-    tone = 0.8 + 0.35 * _hash(row, col, 37)
-    return np.where(mortar, t.accent, t.base * tone)
-
-
-def _tex_banded(t: _Texel) -> np.ndarray:
-    band = (t.z > t.scale) & (t.z < t.scale + 0.18) & ~t.horizontal
-    skirting = (t.z < 0.12) & ~t.horizontal
-    col = np.where(band, t.accent, t.base)
-    return np.where(skirting, t.accent * 0.5, col)
-
-
-def _tex_brushed(t: _Texel) -> np.ndarray:
-    streak = _hash(np.floor(t.v * 400.0), np.floor(t.u * 3.0), 41)
-    kick = (t.z < 0.25) & ~t.horizontal
-    col = t.base * (0.88 + 0.14 * streak)
-    return np.where(kick, t.accent, col)
-
-
-def _tex_mottled(t: _Texel) -> np.ndarray:
-    n = _value_noise(t.u * 4.0, t.v * 4.0 + t.z * 4.0, 43)
-    return _mix(t.base, t.accent, 0.5 * n)
-
-
-def _tex_poster_stripes(t: _Texel) -> np.ndarray:
-    s = np.floor((t.u + t.v) / t.scale) % 3
-    return np.where((s == 0), t.base, np.where((s == 1), t.accent, 0.08)).astype(np.float32)
-
-
-_TEXTURES: dict[Family, Callable[[_Texel], np.ndarray]] = {
-    _F.PLAIN: _tex_plain,
-    _F.PAINT: _tex_paint,
-    _F.TILES: _tex_tiles,
-    _F.PLANKS: _tex_planks,
-    _F.CARPET: _tex_carpet,
-    _F.CEILING_TILES: _tex_ceiling_tiles,
-    _F.PANELS: _tex_panels,
-    _F.WOOD_GRAIN: _tex_wood_grain,
-    _F.POSTER_BLOCKS: _tex_poster_blocks,
-    _F.LINOLEUM: _tex_linoleum,
-    _F.CONCRETE: _tex_concrete,
-    _F.BRICK: _tex_brick,
-    _F.BANDED: _tex_banded,
-    _F.BRUSHED: _tex_brushed,
-    _F.MOTTLED: _tex_mottled,
-    _F.POSTER_STRIPES: _tex_poster_stripes,
-}
+    ``white, smooth``: the noise tables :data:`_WHITE` and :data:`_SMOOTH`; ``family ..
+    axis``: the :class:`_MaterialArrays` columns. Surface coordinates: floors, ceilings and
+    tops use ``u, v = x, y``; walls the horizontal axis they run along and ``z``. (The
+    textures are written out here, in the loop, rather than in functions taking the tables:
+    numba counts references to arrays passed to a function, per call.)"""
+    zero, one = _f(0.0), _f(1.0)
+    for q in range(rows.shape[0]):
+        i = rows[q]
+        m = material[i]
+        p0, p1, z = p[0, i], p[1, i], p[2, i]
+        horizontal = abs(n[2, i]) > _f(0.5)
+        u = p0 if horizontal or abs(n[0, i]) <= abs(n[1, i]) else p1
+        v = p1 if horizontal else z
+        fam = family[m]
+        bas = (base[0, m], base[1, m], base[2, m])
+        acc = (accent[0, m], accent[1, m], accent[2, m])
+        s = scale[m]
+        rgb = bas  # PLAIN
+        if fam == 1:  # PAINT
+            rgb = _times(bas, _f(0.95) + _f(0.08) * smooth[_noise_cell(u * _f(1.7), v * _f(1.7), 3)])
+        elif fam == 2:  # TILES: grout lines, a tone per tile, some floors alternate colours
+            iu, iv = np.floor(u / s), np.floor(v / s)
+            if (u - iu * s) < _f(0.006) or (v - iv * s) < _f(0.006):
+                rgb = acc
+            else:
+                tone = _f(0.9) + _f(0.18) * white[_hash_cell(iu, iv, 7)]
+                if (iu + iv) % 2 == 0 and m % 3 == 0:
+                    rgb = _times(_times(bas, _f(0.8)), tone)
+                else:
+                    rgb = _times(bas, tone)
+        elif fam == 3:  # PLANKS (along y instead of x on horizontal surfaces of axis 1)
+            pu, pv = (v, u) if horizontal and axis[m] == 1 else (u, v)
+            row = np.floor(pv / s)
+            length = s * _f(9.0)
+            shift = white[_hash_cell(row, row, 11)] * length
+            col = np.floor((pu + shift) / length)
+            if (pv - row * s) < _f(0.004) or ((pu + shift) - col * length) < _f(0.006):
+                rgb = _times(acc, _f(0.5))  # seams
+            else:
+                tone = white[_hash_cell(row, col, 5)]
+                grain = _f(0.5) + _f(0.5) * np.sin(pu * _f(23.0) + _f(6.0) * np.sin(pv * _f(31.0) + row))
+                rgb = _mix(bas, acc, _f(0.55) * tone + _f(0.25) * grain)
+        elif fam == 4:  # CARPET
+            fine = white[_hash_cell(np.floor(u * _f(250.0)), np.floor(v * _f(250.0)), 2)]
+            tile = white[_hash_cell(np.floor(u / s), np.floor(v / s), 9)]
+            rgb = _times(_mix(bas, acc, _f(0.45) * fine + _f(0.25) * tile), _f(0.9) + _f(0.1) * fine)
+        elif fam == 5:  # CEILING_TILES: T-bars and dots
+            if (u - np.floor(u / s) * s) < _f(0.025) or (v - np.floor(v / s) * s) < _f(0.025):
+                rgb = acc
+            elif white[_hash_cell(np.floor(u * _f(120.0)), np.floor(v * _f(120.0)), 4)] > _f(0.85):
+                rgb = (_f(bas[0] * 0.85), _f(bas[1] * 0.85), _f(bas[2] * 0.85))  # (in float64)
+        elif fam == 6:  # PANELS: seams, wainscot and rail
+            rgb = acc if z < _f(0.9) else bas
+            if z > _f(0.9) and z < _f(0.95):
+                rgb = _times(acc, _f(0.6))
+            if (u - np.floor(u / s) * s) < _f(0.01) and not horizontal:
+                rgb = _times(rgb, _f(0.6))
+        elif fam == 7:  # WOOD_GRAIN
+            along, across = (u, v) if horizontal else (v, u)
+            grain = _f(0.5) + _f(0.5) * np.sin(across / s + _f(2.5) * np.sin(along * _f(2.1) + across * _f(3.0)))
+            rgb = _mix(bas, acc, _f(0.6) * grain)
+        elif fam == 8:  # POSTER_BLOCKS
+            h = white[_hash_cell(np.floor(u / s), np.floor(v / (s * _f(1.3))), 13)]
+            if h >= _f(0.7):
+                rgb = (_f(0.85), _f(0.85), _f(0.85))
+            elif h >= _f(0.4):
+                rgb = acc
+        elif fam == 9:  # LINOLEUM: speckles
+            speck = white[_hash_cell(np.floor(u * _f(300.0)), np.floor(v * _f(300.0)), 17)]
+            if speck > _f(0.96):
+                rgb = (_f(0.9) - _f(0.3) * acc[0], _f(0.9) - _f(0.3) * acc[1], _f(0.9) - _f(0.3) * acc[2])
+            elif speck > _f(0.86):
+                rgb = acc
+            else:
+                rgb = _times(bas, _f(0.94) + _f(0.1) * smooth[_noise_cell(u * _f(0.8), v * _f(0.8), 19)])
+        elif fam == 10:  # CONCRETE: two octaves of noise, specks, joints on floors
+            if horizontal and (
+                (u - np.floor(u / s) * s) < _f(0.01) or (v - np.floor(v / s) * s) < _f(0.01)
+            ):
+                rgb = _times(acc, _f(0.5))
+            else:
+                noise = _f(0.6) * smooth[_noise_cell(u * _f(1.3), v * _f(1.3), 23)]
+                noise += _f(0.4) * smooth[_noise_cell(u * _f(7.0), v * _f(7.0), 29)]
+                speck = white[_hash_cell(np.floor(u * _f(200.0)), np.floor(v * _f(200.0)), 31)]
+                rgb = _times(_mix(acc, bas, _f(0.35) + _f(0.65) * noise), _f(0.93) + _f(0.1) * speck)
+        elif fam == 11:  # BRICK: rows offset by half a brick, mortar
+            bh = s * _f(0.3)
+            row = np.floor(v / bh)
+            uu = u + (row % _f(2.0)) * s * _f(0.5)
+            col = np.floor(uu / s)
+            if (v - row * bh) < _f(0.01) or (uu - col * s) < _f(0.01):
+                rgb = acc
+            else:
+                rgb = _times(bas, _f(0.8) + _f(0.35) * white[_hash_cell(row, col, 37)])
+        elif fam == 12:  # BANDED: a band at the scale's height and a skirting
+            if z < _f(0.12) and not horizontal:
+                rgb = _times(acc, _f(0.5))
+            elif z > s and z < s + _f(0.18) and not horizontal:
+                rgb = acc
+        elif fam == 13:  # BRUSHED: streaks and a kick plate
+            if z < _f(0.25) and not horizontal:
+                rgb = acc
+            else:
+                streak = white[_hash_cell(np.floor(v * _f(400.0)), np.floor(u * _f(3.0)), 41)]
+                rgb = _times(bas, _f(0.88) + _f(0.14) * streak)
+        elif fam == 14:  # MOTTLED
+            noise = smooth[_noise_cell(u * _f(4.0), v * _f(4.0) + z * _f(4.0), 43)]
+            rgb = _mix(bas, acc, _f(0.5) * noise)
+        elif fam == 15:  # POSTER_STRIPES
+            stripe = np.floor((u + v) / s) % _f(3.0)
+            if stripe == 1:
+                rgb = acc
+            elif stripe != 0:
+                rgb = (_f(0.08), _f(0.08), _f(0.08))
+        out[0, i] = min(max(rgb[0], zero), one)
+        out[1, i] = min(max(rgb[1], zero), one)
+        out[2, i] = min(max(rgb[2], zero), one)
 
 
 @dataclass
@@ -769,49 +724,13 @@ def albedo(
         raise ValueError(
             f"albedo: material indices must be in [0, {len(materials)}), got {material.min()}..{material.max()}"
         )
-    planar = _albedo(
-        _MaterialArrays.of(materials),
-        material,
-        np.ascontiguousarray(point.T),
-        np.ascontiguousarray(normal.T),
+    tab = _MaterialArrays.of(materials)
+    out = np.empty((3, n), np.float32)
+    _albedo_rows(
+        _WHITE, _SMOOTH, tab.family, tab.base, tab.accent, tab.scale, tab.axis, np.arange(n),
+        material, np.ascontiguousarray(point.T), np.ascontiguousarray(normal.T), out,
     )
-    return np.ascontiguousarray(planar.T)
-
-
-def _albedo(
-    table: _MaterialArrays, material: np.ndarray, p: np.ndarray, n: np.ndarray
-) -> np.ndarray:
-    """:func:`albedo` from planar ``(3, m)`` points ``p`` and normals ``n``, as planar
-    ``(3, m)`` RGB."""
-    m = len(material)
-    # surface coordinates: floors/ceilings/tops use (x, y); walls (horizontal, z)
-    horizontal = np.abs(n[2]) > 0.5
-    u = np.where(horizontal | (np.abs(n[0]) <= np.abs(n[1])), p[0], p[1])
-    v = np.where(horizontal, p[1], p[2])
-    z = p[2]
-    fam = np.take(table.family, material)
-    out = np.empty((3, m), np.float32)
-    if m == 0:
-        return out
-    lo, hi = int(fam.min()), int(fam.max())
-    if lo == hi:
-        out[:] = _TEXTURES[Family(lo)](_Texel(table, material, u, v, z, horizontal))
-        np.clip(out, 0.0, 1.0, out=out)
-        return out
-    # sort the hits by family once; each family then works on a contiguous slice
-    order = np.argsort(fam, kind="stable")
-    ends = np.searchsorted(np.take(fam, order), np.arange(lo, hi + 2))
-    material = np.take(material, order)
-    u, v, z, horizontal = (np.take(x, order) for x in (u, v, z, horizontal))
-    for f in range(lo, hi + 1):
-        a, b = ends[f - lo], ends[f - lo + 1]
-        if a < b:
-            texel = _Texel(table, material[a:b], u[a:b], v[a:b], z[a:b], horizontal[a:b])
-            out[:, a:b] = _TEXTURES[Family(f)](texel)
-    np.clip(out, 0.0, 1.0, out=out)
-    inverse = np.empty_like(order)
-    inverse[order] = np.arange(m, dtype=order.dtype)
-    return np.take(out, inverse, axis=1)
+    return np.ascontiguousarray(out.T)
 
 
 # --------------------------------------------------------------------------------------
@@ -864,6 +783,9 @@ class _ShadingCache:
     resolution: float
     shape: tuple[int, int]
     single_light: bool  # one light in the building: both "nearest lights" are the same one
+    # float64 (origin x, origin y, 1 / resolution, cols, rows, levels, floor_offset): what
+    # the lighting kernel reads of the above
+    geometry: np.ndarray
 
 
 #: A map cell's shading record (:attr:`_ShadingCache.cells`).
@@ -1044,43 +966,54 @@ def _shading_cache(building: Building) -> _ShadingCache:
         resolution=res,
         shape=(rows, cols),
         single_light=len(light_pos) == 1,
+        geometry=np.array(
+            [origin[0], origin[1], 1.0 / res, cols, rows, levels, volume.shape[1]], np.float64
+        ),
     )
     building._cache["shading"] = cache
     return cache
 
 
-def _light(c: _ShadingCache, k: np.ndarray, p: np.ndarray, n: np.ndarray):
-    """Unshadowed irradiance of light ``k`` per hit (``p``, ``n``: (3, m) component rows):
-    (contribution (m,), offset to the light (3, m) and its inverse length (m,), fall-off
-    alone (m,))."""
-    light = np.take(c.lights_planar, k, axis=1)  # (4, m) rows: position and intensity
-    d = light[:3]
-    d -= p
-    dist2 = d[0] * d[0]
-    dist2 += d[1] * d[1]
-    dist2 += d[2] * d[2]
-    dist2 += np.float32(1e-8)
-    inv = np.sqrt(dist2)
-    np.divide(np.float32(1.0), inv, out=inv)
-    ndl = n[0] * d[0]
-    ndl += n[1] * d[1]
-    ndl += n[2] * d[2]
-    ndl *= inv
-    np.maximum(ndl, np.float32(0.0), out=ndl)
-    lobe = d[2] * inv  # panels emit downwards
-    np.maximum(lobe, np.float32(0.0), out=lobe)
-    lobe *= np.float32(0.75)
-    lobe += np.float32(0.25)
-    dist2 *= np.float32(1.0 / _FALLOFF**2)
-    dist2 += np.float32(1.0)
-    fall = np.divide(light[3], dist2, out=dist2)
-    ndl *= fall
-    ndl *= lobe
-    return ndl, d, inv, fall
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pair_sources(triangle, p, t, rows, lead, share):
+    """:func:`_light_pairs` of the hits at ``rows`` ``(m,)`` of ``triangle``, ``p`` and ``t``
+    into ``lead`` ``(m,)`` (its first ``k`` entries) and ``share`` ``(m,)``; returns ``k``."""
+    m = rows.shape[0]
+    whole = m - m % 16
+    source = np.arange(m)  # the hit whose lighting each hit reads
+    for j in range(whole):
+        # even hits of the second row of 8 read the hit 8 before, odd hits the one before
+        # (or what that one reads), where both lie on one triangle, close enough
+        c = j % 16
+        if c % 2 == 1:
+            before = j - 1
+        elif c >= 8:
+            before = j - 8
+        else:
+            continue
+        a, b = rows[before], rows[j]
+        if triangle[a] != triangle[b]:
+            continue
+        d0, d1, d2 = p[0, a] - p[0, b], p[1, a] - p[1, b], p[2, a] - p[2, b]
+        gap = _f(0.0) + d0 * d0
+        gap += d1 * d1
+        gap += d2 * d2
+        reach = t[b] * _f(_PAIR_REACH) + _f(0.01)
+        if gap < reach * reach:
+            source[j] = source[before]
+    k = 0
+    for i in range(m):
+        if source[i] == i:
+            lead[k] = i
+            share[i] = k
+            k += 1
+        else:
+            share[i] = share[source[i]]
+    return k
 
 
 def _light_pairs(
-    triangle: np.ndarray | None, p: np.ndarray, t: np.ndarray
+    triangle: np.ndarray | None, p: np.ndarray, t: np.ndarray, rows: np.ndarray | None = None
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Which hits share the lighting of a neighbour (:func:`shade`'s steps 1-2).
 
@@ -1094,54 +1027,128 @@ def _light_pairs(
     8-bit level. Highlights and textures stay per hit.
 
     Args:
-        triangle: ``(m,)`` hit triangles (``None``: no sharing).
-        p: ``(3, m)`` hit points, metres.
-        t: ``(m,)`` ray lengths, metres.
+        triangle: ``(N,)`` hit triangles (``None``: no sharing).
+        p: ``(3, N)`` float32 hit points, metres.
+        t: ``(N,)`` float32 ray lengths, metres.
+        rows: ``(m,)`` the hits, in order, among the ``N`` rows (default: all of them).
 
     Returns:
-        ``lead`` ``(k,)`` the indices of the hits that are lit, ascending, and ``share``
-        ``(m,)`` each hit's position in ``lead``; ``(None, None)`` where no hit shares.
+        ``lead`` ``(k,)`` the positions (among the ``m`` hits) of the hits that are lit,
+        ascending, and ``share`` ``(m,)`` each hit's position in ``lead``; ``(None, None)``
+        where no hit shares.
     """
-    m = len(t)
-    whole = m - m % 16  # the hits in whole pairs of rows of 8 (the rest are all lit)
-    if triangle is None or whole == 0:
+    rows = np.arange(len(t)) if rows is None else rows
+    m = len(rows)
+    if triangle is None or m < 16:
         return None, None
-
-    def close(a: slice, b: slice) -> np.ndarray:  # hits b read hits a: same triangle, near
-        same = triangle[a] == triangle[b]
-        gap = np.zeros(same.shape, np.float32)
-        for k in range(3):
-            d = p[k][a] - p[k][b]
-            d *= d
-            gap += d
-        reach = t[b] * np.float32(_PAIR_REACH)
-        reach += np.float32(0.01)
-        reach *= reach
-        same &= gap < reach
-        return same
-
-    # both relations over long flat stride-2 slices (numpy's fast loops), reshaped to
-    # (whole / 16, 8) with hit 16 j + 2 c (+ 1) at column c
-    right = close(slice(0, whole, 2), slice(1, whole, 2)).reshape(-1, 8)  # odd: the one before
-    # even hits i = 16 j + 8 + 2 c (c < 4) of a second row read hit i - 8 (columns 4..7 of the
-    # shifted slices pair a second row with the next first row: dropped)
-    down = np.zeros((whole // 16, 8), bool)
-    down.ravel()[: whole // 2 - 4] = close(slice(0, whole - 8, 2), slice(8, whole, 2))
-    down = down[:, :4]
-    source = np.arange(m)  # the hit whose lighting each hit reads
-    src = source[:whole].reshape(-1, 16)
-    np.copyto(src[:, 8:16:2], src[:, 0:8:2], where=down)
-    np.copyto(src[:, 1::2], src[:, 0::2], where=right)
-    lit = np.ones(m, bool)
-    rows = lit[:whole].reshape(-1, 16)
-    np.logical_not(down, out=rows[:, 8:16:2])
-    np.logical_not(right, out=rows[:, 1::2])
-    lead = np.flatnonzero(lit)
-    if len(lead) == m:
+    if p.shape != (3, len(t)) or np.shape(triangle) != (len(t),):
+        raise ValueError(
+            f"_light_pairs needs p (3, {len(t)}) and triangle ({len(t)},), got {p.shape}, {np.shape(triangle)}"
+        )
+    lead, share = np.empty(m, np.intp), np.empty(m, np.intp)
+    k = _pair_sources(
+        np.asarray(triangle), np.asarray(p, np.float32), np.asarray(t, np.float32), rows, lead, share
+    )
+    if k == m:
         return None, None
-    rank = np.empty(m, np.intp)
-    rank[lead] = np.arange(len(lead))
-    return lead, np.take(rank, source)
+    return lead[:k], share
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _light(l0, l1, l2, intensity, p0, p1, p2, n0, n1, n2):
+    """Unshadowed irradiance at a hit (float32 point ``p`` and normal ``n``) of a light at
+    ``l`` of ``intensity``: its contribution and its fall-off alone."""
+    d0, d1, d2 = l0 - p0, l1 - p1, l2 - p2
+    dist2 = d0 * d0 + d1 * d1 + d2 * d2 + _f(1e-8)
+    inv = _f(1.0) / np.sqrt(dist2)
+    ndl = max((n0 * d0 + n1 * d1 + n2 * d2) * inv, _f(0.0))
+    lobe = max(d2 * inv, _f(0.0)) * _f(0.75) + _f(0.25)  # panels emit downwards
+    fall = intensity / (dist2 * _f(1.0 / _FALLOFF**2) + _f(1.0))
+    return ndl * fall * lobe, fall
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _irradiance(
+    lit, p, n, sem, near0, near1, volume_row, cell_ambient, cell_bounce, lights, visibility,
+    geometry, single_light, floor_id, ceiling_id,
+    k0, k1, c0, c1, ambient, light, unlit, need,
+):
+    """Steps 1-2 of :func:`_lighting` for the hits at rows ``lit`` ``(k,)`` of ``p``, ``n``
+    ``(3, N)`` and ``sem`` ``(N,)``, with baked shadows (a hit outside the baked maps counts
+    as visible and is flagged in ``need`` for a shadow ray).
+
+    ``geometry``: float64 ``(origin x, origin y, 1 / resolution, cols, rows, levels,
+    floor_offset)``. Outputs ``(k,)``: the two lights ``k0, k1``, their shadowed
+    contributions ``c0, c1``, the ``ambient``, the total ``light`` and what it is without
+    the two lights (``unlit``: bounce and ambient)."""
+    ox, oy, inv_res = _f(geometry[0]), _f(geometry[1]), _f(geometry[2])
+    cols, rows, levels, floor_offset = int(geometry[3]), int(geometry[4]), int(geometry[5]), int(geometry[6])
+    nudge = _f(_NUDGE)
+    top = _f(levels - 1.001)
+    for q in range(lit.shape[0]):
+        r = lit[q]
+        p0, p1, p2 = p[0, r], p[1, r], p[2, r]
+        n0, n1, n2 = n[0, r], n[1, r], n[2, r]
+        # 1. the map cell the surface faces: its region's ambient and two nearest lights
+        j = min(max(int((n1 * nudge + p1 - oy) * inv_res), 0), rows - 1)
+        i = min(max(int((n0 * nudge + p0 - ox) * inv_res), 0), cols - 1)
+        cell = j * cols + i
+        a, b = near0[cell], near1[cell]
+        ca, fa = _light(lights[0, a], lights[1, a], lights[2, a], lights[3, a], p0, p1, p2, n0, n1, n2)
+        cb, fb = _light(lights[0, b], lights[1, b], lights[2, b], lights[3, b], p0, p1, p2, n0, n1, n2)
+        if single_light:
+            cb = _f(0.0)
+        # 2. shadows: baked on the floor and along walls and furniture sides (interpolated
+        #    between two levels); elsewhere (table tops, seats, shelves) one shadow ray
+        s = sem[r]
+        floor = s == floor_id
+        vrow = volume_row[cell]
+        in_volume = vrow >= 0 and not floor
+        va = vb = _f(1.0)
+        if floor or in_volume:
+            zl = min(max(p2 * _f(1.0 / _VOLUME_DZ) - _f(0.5), _f(0.0)), top)
+            level = int(zl)
+            if floor:
+                at, frac = cell + floor_offset, _f(0.0)
+            else:
+                at, frac = vrow * levels + level, zl - _f(level)
+            va = visibility[at, 0] + (visibility[at, 2] - visibility[at, 0]) * frac
+            vb = visibility[at, 1] + (visibility[at, 3] - visibility[at, 1]) * frac
+        else:
+            need[q] = ca + cb > _f(1e-4) and s != ceiling_id
+        # light bounced off the floor reaches surfaces facing down (ceilings, undersides) most
+        base = (n2 * _f(-0.5) + _f(0.5)) * cell_bounce[cell] * (fa + fb) + cell_ambient[cell]
+        ca *= va
+        cb *= vb
+        k0[q], k1[q], c0[q], c1[q] = a, b, ca, cb
+        ambient[q], unlit[q] = cell_ambient[cell], base
+        light[q] = base + ca + cb
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _shadow_segments(rows, p, n, lights, k0, k1, c0, c1, jitter, out):
+    """Shadow rays ``out`` ``(s, 6)`` (:meth:`Scene.occluded_segments` rows) of the hits at
+    ``rows`` ``(s,)`` of ``p``, ``n`` ``(3, N)``: from 2 mm off the surface towards a point
+    of the dominant light's panel, ``jitter`` ``(2, s)`` metres off its centre, 1 mm short
+    of either end (``k0 .. c1``: :func:`_irradiance`'s outputs for those hits)."""
+    eps = _f(1e-3)
+    for q in range(rows.shape[0]):
+        r = rows[q]
+        k = k1[q] if c1[q] > c0[q] else k0[q]
+        seg = np.empty(6, np.float32)
+        for axis in range(3):
+            start = n[axis, r] * _f(2e-3) + p[axis, r]
+            target = lights[axis, k]
+            if axis < 2:
+                target += jitter[axis, q]
+            seg[axis] = start
+            seg[3 + axis] = target - start
+        dist = np.sqrt(seg[3] * seg[3] + seg[4] * seg[4] + seg[5] * seg[5]) + _f(1e-6)
+        scale = max(dist - _f(2.0) * eps, _f(0.0)) / dist
+        step_in = eps / dist
+        for axis in range(3):
+            out[q, axis] = seg[axis] + seg[3 + axis] * step_in
+            out[q, 3 + axis] = seg[3 + axis] * scale
 
 
 def _lighting(
@@ -1149,113 +1156,88 @@ def _lighting(
     c: _ShadingCache,
     p: np.ndarray,
     n: np.ndarray,
-    mat: np.ndarray,
     sem: np.ndarray,
+    lit: np.ndarray,
     rng: np.random.Generator,
 ):
-    """Irradiance of hits (``p``, ``n``: (3, m) rows; ``mat``, ``sem``: (m,)), shadows and
-    ambient included (:func:`shade`'s steps 1-2): ``light`` (m,), the two lights ``k0, k1``
-    (m,) and their shadowed contributions ``c0, c1`` (m,), and the ``ambient`` (m,)."""
-    # 1. the map cell the surface faces: its region's ambient and two nearest lights
-    rows, cols = c.shape
-    inv_res = np.float32(1.0 / c.resolution)
-    nudge = np.float32(_NUDGE)
-    cell = np.empty(len(mat), np.intp)
-    for axis, size, start in ((1, rows, c.origin[1]), (0, cols, c.origin[0])):
-        x = n[axis] * nudge
-        x += p[axis]
-        x -= np.float32(start)
-        x *= inv_res
-        i = x.astype(np.intp)
-        np.clip(i, 0, size - 1, out=i)
-        if axis == 1:
-            np.multiply(i, cols, out=cell)
-        else:
-            cell += i
-    record = np.take(c.cells, cell)
-    k0, k1 = record["near0"], record["near1"]
-    c0, l0, i0, f0 = _light(c, k0, p, n)
-    c1, l1, i1, f1 = _light(c, k1, p, n)
-    if c.single_light:
-        c1[:] = 0.0
-
-    # 2. shadows: baked on the floor and along walls and furniture sides; elsewhere (table
-    #    tops, seats, shelves, the wall behind a desk) one shadow ray
-    floor = sem == SEMANTIC.index("floor")
-    ceiling = sem == SEMANTIC.index("ceiling")
-    row = record["row"].astype(np.intp)
-    in_volume = row >= 0
-    in_volume &= ~floor
-    zl = p[2] * np.float32(1.0 / _VOLUME_DZ)
-    zl -= np.float32(0.5)
-    np.clip(zl, np.float32(0.0), np.float32(c.levels - 1.001), out=zl)
-    level = zl.astype(np.intp)
-    # one table holds the volume then the floor map: index the floor past the volume
-    np.maximum(row, 0, out=row)
-    at = row * c.levels
-    at += level
-    floor_at = cell + c.floor_offset
-    np.copyto(at, floor_at, where=floor)
-    zl -= level  # the fraction of the way to the level above, for linear interpolation
-    frac = np.where(in_volume, zl, np.float32(0.0))
-    baked = floor | in_volume
-    vis = np.take(c.visibility, at, axis=0)  # (m, 4): both lights at the level and above
-
-    def visibility(k: int) -> np.ndarray:
-        v = vis[:, k] + (vis[:, 2 + k] - vis[:, k]) * frac
-        v[~baked] = 1.0
-        return v
-
-    v0, v1 = visibility(0), visibility(1)
-    total = c0 + c1
-    need_mask = total > np.float32(1e-4)
-    need_mask &= ~baked
-    need_mask &= ~ceiling
-    need = np.flatnonzero(need_mask)
+    """Irradiance of the hits at rows ``lit`` ``(k,)`` of ``p``, ``n`` (``(3, N)`` float32)
+    and ``sem`` ``(N,)``, shadows and ambient included (:func:`shade`'s steps 1-2): ``light``
+    (k,), the two lights ``k0, k1`` (k,) and their shadowed contributions ``c0, c1`` (k,),
+    and the ``ambient`` (k,)."""
+    m = len(lit)
+    k0, k1 = np.empty(m, np.int16), np.empty(m, np.int16)
+    c0, c1, ambient, light, unlit = (np.empty(m, np.float32) for _ in range(5))
+    need = np.zeros(m, bool)
+    cells = c.cells
+    _irradiance(
+        lit, p, n, sem, cells["near0"], cells["near1"], cells["row"], cells["ambient"],
+        cells["bounce"], c.lights_planar, c.visibility, c.geometry, c.single_light,
+        SEMANTIC.index("floor"), SEMANTIC.index("ceiling"),
+        k0, k1, c0, c1, ambient, light, unlit, need,
+    )
+    need = np.flatnonzero(need)
     if need.size:
         # one ray towards a random point of the dominant light's panel (soft shadow edges);
         # its visibility stands for both lights
-        k = np.where(c1[need] > c0[need], k1[need], k0[need])
         jitter = rng.uniform(-_PANEL_HALF, _PANEL_HALF, (2, need.size)).astype(np.float32)
-        rays = np.empty((need.size, 6), np.float32)  # (origin, offset to the target) rows
-        targets = np.take(c.lights, k, axis=0)
-        for axis in range(3):
-            start = np.take(n[axis], need)
-            start *= np.float32(2e-3)
-            start += np.take(p[axis], need)
-            target = targets[:, axis].copy()
-            if axis < 2:
-                target += jitter[axis]
-            rays[:, axis] = start
-            rays[:, 3 + axis] = target - start
-        seg = rays[:, 3:]
-        dist = np.sqrt(seg[:, 0] * seg[:, 0] + seg[:, 1] * seg[:, 1] + seg[:, 2] * seg[:, 2])
-        dist += np.float32(1e-6)
-        # Scene.occluded's segment: from 1 mm past the start to 1 mm short of the target
-        eps = np.float32(1e-3)
-        scale = np.maximum(dist - 2 * eps, np.float32(0.0))
-        scale /= dist
-        step_in = eps / dist
-        for axis in range(3):
-            rays[:, axis] += rays[:, 3 + axis] * step_in
-            rays[:, 3 + axis] *= scale
-        visible = ~building.current_scene().occluded_segments(rays)
-        v0[need] = visible
-        v1[need] = visible
-    # light bounced off the floor reaches surfaces facing down (ceilings, undersides) most
-    bounce = n[2] * np.float32(-0.5)
-    bounce += np.float32(0.5)
-    bounce *= record["bounce"]
-    f0 += f1
-    bounce *= f0
-    ambient = record["ambient"]
-    light = bounce
-    light += ambient
-    c0 *= v0
-    light += c0
-    c1v = c1 * v1
-    light += c1v
-    return light, k0, k1, c0, c1v, ambient
+        rays = np.empty((need.size, 6), np.float32)
+        _shadow_segments(
+            np.take(lit, need), p, n, c.lights_planar, np.take(k0, need), np.take(k1, need),
+            np.take(c0, need), np.take(c1, need), jitter, rays,
+        )
+        dark = need[building.current_scene().occluded_segments(rays)]
+        light[dark] = unlit[dark]
+        c0[dark] = 0.0
+        c1[dark] = 0.0
+    return light, k0, k1, c0, c1, ambient
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _radiance(
+    rows, share, p, mat, sem, directions, base, gloss, shininess, emission, lights, wall,
+    light, k0, k1, c0, c1, ambient, floor_id, out,
+):
+    """:func:`shade`'s radiance of the hits at ``rows`` ``(m,)``: their albedo in ``out``
+    ``(3, N)`` times the lighting of the lit hit ``share`` ``(m,)`` points to (``light ..
+    ambient``: :func:`_lighting`'s), plus the highlights and sheen of glossy floors; lit
+    ceiling panels emit (``base .. emission``: :class:`_MaterialArrays` columns)."""
+    for j in range(rows.shape[0]):
+        r = rows[j]
+        q = share[j]
+        m = mat[r]
+        if emission[m] > 0:  # 4. lit ceiling panels emit
+            e = emission[m]
+            out[0, r], out[1, r], out[2, r] = base[0, m] * e, base[1, m] * e, base[2, m] * e
+            continue
+        lq = light[q]
+        rad = (out[0, r] * lq, out[1, r] * lq, out[2, r] * lq)
+        g = gloss[m]
+        if g > _f(_MIN_GLOSS) and sem[r] == floor_id:
+            # 3. glossy floors: highlights of both lights (their reflections on polished
+            #    floors) and a Fresnel sheen mirroring the region's walls at grazing angles
+            p0, p1, p2 = p[0, r], p[1, r], p[2, r]
+            w0, w1, w2 = -directions[r, 0], -directions[r, 1], -directions[r, 2]
+            s = shininess[m]
+            spec = _f(0.0)
+            for which in range(2):
+                k, cc = (k0[q], c0[q]) if which == 0 else (k1[q], c1[q])
+                h0, h1, h2 = lights[0, k] - p0, lights[1, k] - p1, lights[2, k] - p2
+                inv = _f(1.0) / np.sqrt(h0 * h0 + h1 * h1 + h2 * h2 + _f(1e-8))
+                h0, h1, h2 = h0 * inv + w0, h1 * inv + w1, h2 * inv + w2
+                ndh = h2 / (np.sqrt(h0 * h0 + h1 * h1 + h2 * h2) + _f(1e-6))
+                if ndh > _f(_SPEC_CUTOFF):
+                    spec += cc * ndh**s * (s + _f(8.0)) * _f(1 / 8)
+            x = _f(1.0) - min(max(w2, _f(0.0)), _f(1.0))
+            x2 = x * x
+            sheen = (_f(0.04) + _f(0.96) * x2 * x2 * x) * ambient[q] * _f(_SHEEN)
+            spec *= g
+            sheen *= g
+            rad = (
+                rad[0] + (spec + sheen * wall[0]),
+                rad[1] + (spec + sheen * wall[1]),
+                rad[2] + (spec + sheen * wall[2]),
+            )
+        out[0, r], out[1, r], out[2, r] = rad[0], rad[1], rad[2]
 
 
 def shade(
@@ -1292,91 +1274,34 @@ def shade(
             f"shade: need origins and directions of shape ({n_rays}, 3) to match the hits, "
             f"got {np.shape(origins)} and {np.shape(directions)}"
         )
-    hit = hits.hit
-    every = bool(hit.all())
-    idx = None if every else np.flatnonzero(hit)
-    if not every and idx.size == 0:
-        return np.zeros((n_rays, 3), np.float32)
+    out = np.zeros((3, n_rays), np.float32)
+    rows = np.flatnonzero(hits.hit)
+    if rows.size == 0:
+        return out.T
 
-    def take(a: np.ndarray) -> np.ndarray:
-        return a if every else np.take(a, idx, axis=0)
-
-    def planar(a: np.ndarray) -> np.ndarray:  # (N, 3) -> (3, m) contiguous rows
-        rows = np.ascontiguousarray(np.asarray(a, np.float32).T)  # free for Scene.cast's hits
-        return rows if every else np.take(rows, idx, axis=1)
+    def planar(a: np.ndarray) -> np.ndarray:  # (N, 3) -> (3, N) contiguous rows
+        return np.ascontiguousarray(np.asarray(a, np.float32).T)  # free for Scene.cast's hits
 
     c = _shading_cache(building)
     tab = c.table
-    p, n = planar(hits.point), planar(hits.normal)  # (3, m)
-    mat = take(hits.material).astype(np.intp)
-    sem = take(hits.semantic)
-    alb = _albedo(tab, mat, p, n)  # (3, m)
+    p, n = planar(hits.point), planar(hits.normal)  # (3, N)
+    mat = np.asarray(hits.material)
+    sem = np.asarray(hits.semantic)
+    if int(mat.max()) >= len(tab.family):
+        raise ValueError(f"shade: a hit's material is not in the building's {len(tab.family)} materials")
     # 1-2. lighting: irradiance, shadows and ambient, shared by neighbouring hits on one
     #      triangle (_light_pairs)
-    triangle = None if hits.triangle is None else take(hits.triangle)
-    lead, share = _light_pairs(triangle, p, take(hits.t))
+    lead, share = _light_pairs(hits.triangle, p, np.asarray(hits.t, np.float32), rows)
     if lead is None:
-        light, k0, k1, c0, c1, ambient = _lighting(building, c, p, n, mat, sem, rng)
-    else:
-        light, k0, k1, c0, c1, ambient = _lighting(
-            building,
-            c,
-            np.take(p, lead, axis=1),
-            np.take(n, lead, axis=1),
-            np.take(mat, lead),
-            np.take(sem, lead),
-            rng,
-        )
-        light = np.take(light, share)
-    rad = alb
-    rad *= light
-
-    # 3. glossy floors: highlights of both lights (their reflections on polished floors),
-    #    per hit, and a Fresnel sheen mirroring the region's walls at grazing angles
-    gloss = np.take(tab.gloss, mat)
-    shiny = gloss > _MIN_GLOSS
-    shiny &= sem == SEMANTIC.index("floor")
-    shiny = np.flatnonzero(shiny)
-    if shiny.size:
-        # (indexing, not np.take: directions may be a strided view, which np.take would copy)
-        rows = shiny if every else np.take(idx, shiny)
-        view = -np.asarray(np.asarray(directions)[rows], np.float32).T  # (3, s)
-        g = gloss[shiny]
-        sh = np.take(tab.shininess, mat[shiny])
-        q = shiny if lead is None else np.take(share, shiny)  # the lit hit each one reads
-        ps = np.take(p, shiny, axis=1)
-        spec = np.zeros(shiny.size, np.float32)
-        for kk, cc in ((k0, c0), (k1, c1)):  # cc: the shadowed contribution
-            h = np.take(c.lights_planar[:3], np.take(kk, q), axis=1)
-            h -= ps
-            inv = h[0] * h[0] + h[1] * h[1] + h[2] * h[2] + np.float32(1e-8)
-            np.sqrt(inv, out=inv)
-            np.divide(np.float32(1.0), inv, out=inv)
-            h *= inv
-            h += view
-            ndh = h[2] / (np.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]) + np.float32(1e-6))
-            hot = np.flatnonzero(ndh > _SPEC_CUTOFF)
-            if hot.size:
-                s = sh[hot]
-                spec[hot] += (
-                    np.take(cc, q[hot]) * np.power(ndh[hot], s) * (s + 8.0) * np.float32(1 / 8)
-                )
-        x = 1.0 - np.clip(view[2], 0.0, 1.0)
-        x2 = x * x
-        sheen = (0.04 + 0.96 * x2 * x2 * x) * np.take(ambient, q) * np.float32(_SHEEN)
-        spec *= g
-        sheen *= g
-        for k in range(3):  # row by row: numpy's 2D fancy-index updates are 3x slower
-            row = rad[k]
-            row[shiny] = np.take(row, shiny) + (spec + sheen * c.wall[k])
-    # 4. lit ceiling panels emit
-    emit = np.take(tab.emission, mat)
-    lit = np.flatnonzero(emit > 0)
-    if lit.size:
-        rad[:, lit] = np.take(tab.base, mat[lit], axis=1) * emit[lit]
-    if every:
-        return rad.T
-    out = np.zeros((3, n_rays), np.float32)
-    for k in range(3):
-        out[k, idx] = rad[k]
+        lead = share = np.arange(rows.size)
+    light, k0, k1, c0, c1, ambient = _lighting(building, c, p, n, sem, np.take(rows, lead), rng)
+    # 3-4. albedo, highlights and emission per hit
+    _albedo_rows(
+        _WHITE, _SMOOTH, tab.family, tab.base, tab.accent, tab.scale, tab.axis, rows, mat, p, n, out
+    )
+    _radiance(
+        rows, share, p, mat, sem, np.asarray(directions, np.float32), tab.base, tab.gloss,
+        tab.shininess, tab.emission, c.lights_planar, c.wall, light, k0, k1, c0, c1, ambient,
+        SEMANTIC.index("floor"), out,
+    )
     return out.T

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import cv2
+import numba
 import numpy as np
 
 from omnideep.classes import IGNORE, SEMANTIC, layout_from_normals
@@ -287,34 +288,30 @@ def world_rays(pose: np.ndarray, rays_robot: np.ndarray, origin_robot: np.ndarra
         raise ValueError(
             f"need rays_robot (N, 3) and origin_robot (3,), got {r.shape} and {o.shape}"
         )
-    # one (N, 4) @ (4, 6) product: rows (direction, 1) times the rotation about z and the
-    # origin (exact: its rows meet the direction only through zeros)
-    transform = np.zeros((4, 6), np.float32)
-    transform[3, :3] = (x + c * o[0] - s * o[1], y + s * o[0] + c * o[1], o[2])
-    transform[0, 3], transform[1, 3] = c, -s
-    transform[0, 4], transform[1, 4] = s, c
-    transform[2, 5] = 1.0
     rays = np.empty((len(r), 6), np.float32)
-    np.matmul(_homogeneous(r), transform, out=rays)
+    _world_rays(
+        r,
+        np.float32(c),
+        np.float32(s),
+        np.array([x + c * o[0] - s * o[1], y + s * o[0] + c * o[1], o[2]], np.float32),
+        rays,
+    )
     return rays
 
 
-_HOMOGENEOUS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _homogeneous(rays: np.ndarray) -> np.ndarray:
-    """``(N, 4)`` float32 rows ``(ray, 1)``, kept for the last few large ray sets (the
-    cameras' fixed rays), built anew for others."""
-    entry = _HOMOGENEOUS.get(id(rays))
-    if entry is not None and entry[0] is rays:
-        return entry[1]
-    out = np.ones((len(rays), 4), np.float32)
-    out[:, :3] = rays
-    if len(rays) >= 1024 and not rays.flags.writeable:
-        if len(_HOMOGENEOUS) >= 16:
-            _HOMOGENEOUS.clear()
-        _HOMOGENEOUS[id(rays)] = (rays, out)
-    return out
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _world_rays(rays_robot, c, s, origin, out):
+    """:func:`world_rays`' rows ``out`` ``(N, 6)``: the world ``origin`` ``(3,)`` and the
+    robot-frame directions ``(N, 3)`` turned by the yaw's float32 cosine ``c`` and sine
+    ``s``, each turned component as one fused multiply-add (``dy * -s + round(dx * c)``,
+    the products exact in float64: what numpy's matrix product gave, bit for bit)."""
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    for i in range(rays_robot.shape[0]):
+        dx, dy = rays_robot[i, 0], rays_robot[i, 1]
+        out[i, 0], out[i, 1], out[i, 2] = ox, oy, oz
+        out[i, 3] = np.float32(np.float64(dy) * np.float64(-s) + np.float64(dx * c))
+        out[i, 4] = np.float32(np.float64(dy) * np.float64(c) + np.float64(dx * s))
+        out[i, 5] = rays_robot[i, 2]
 
 
 def rays_to_world(
@@ -352,6 +349,27 @@ def cast_omni(
     )
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _scatter_ground_truth(
+    pixel, t, hit, semantic, object_id, layout_table, layout_row, range_img, semantic_img,
+    layout_img, instance_img,
+):
+    """:func:`omni_ground_truth`'s images (flat): ray ``i`` writes pixel ``pixel[i]``, its
+    range (0 for a miss), semantic class (void for a miss), instance (:data:`NO_INSTANCE`
+    for a miss) and layout class ``layout_table[layout_row[i]]``."""
+    for i in range(pixel.shape[0]):
+        j = pixel[i]
+        if hit[i]:
+            range_img[j] = t[i]
+            semantic_img[j] = semantic[i]
+            instance_img[j] = object_id[i]
+        else:
+            range_img[j] = 0.0
+            semantic_img[j] = _VOID
+            instance_img[j] = NO_INSTANCE
+        layout_img[j] = layout_table[layout_row[i]]
+
+
 def omni_ground_truth(
     hits: Hits, yaw: float, geometry: OmniGeometry, *, scene: Scene | None = None
 ) -> dict[str, np.ndarray]:
@@ -372,27 +390,24 @@ def omni_ground_truth(
         ``valid`` (H, W) bool.
     """
     h, w = geometry.shape
-    idx = geometry.pixel_index
-    rng_img = np.zeros(h * w, np.float32)
-    rng_img[idx] = np.where(hits.hit, hits.t, np.float32(0.0))
-    semantic = np.full(h * w, IGNORE, np.uint8)
-    # (Scene.cast's misses already read void and NO_INSTANCE; other Hits may not)
-    cast = hits.triangle is not None and scene is not None
-    semantic[idx] = hits.semantic if cast else np.where(hits.hit, hits.semantic, np.uint8(_VOID))
-    layout = np.full(h * w, IGNORE, np.uint8)
     if scene is not None and hits.triangle is not None:
         # one class per triangle (the trailing row: misses), looked up per ray
         per_triangle = np.ones(scene.num_triangles + 1, bool)
         per_triangle[-1] = False
-        tri_layout = layout_from_normals(
+        layout_table = layout_from_normals(
             np.concatenate([scene.tri_normal, np.zeros((1, 3), np.float32)]), yaw, per_triangle
         )
-        layout[idx] = np.take(tri_layout, hits.triangle)
+        layout_row = hits.triangle
     else:
-        layout[idx] = layout_from_normals(hits.normal, yaw, hits.hit)
+        layout_table = layout_from_normals(hits.normal, yaw, hits.hit)
+        layout_row = np.arange(len(hits.t))
+    rng_img = np.zeros(h * w, np.float32)
+    semantic = np.full(h * w, IGNORE, np.uint8)
+    layout = np.full(h * w, IGNORE, np.uint8)
     instance = np.full(h * w, NO_INSTANCE, np.int32)
-    instance[idx] = (
-        hits.object_id if cast else np.where(hits.hit, hits.object_id, np.int32(NO_INSTANCE))
+    _scatter_ground_truth(
+        geometry.pixel_index, np.asarray(hits.t, np.float32), hits.hit, hits.semantic,
+        hits.object_id, layout_table, layout_row, rng_img, semantic, layout, instance,
     )
     return {
         "range": rng_img.reshape(h, w),
@@ -438,6 +453,94 @@ def _effect_maps(geometry: OmniGeometry, vignetting: float) -> _EffectMaps:
         source=source,
         inside=np.repeat(inside[:, :, None], 3, axis=2).astype(np.uint8) * 255,
     )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _compose(radiance, vignette, blind_bgr, bgr_gain, source, out):
+    """The optical image ``out`` ``(H * W, 3)`` float32 BGR: pixel ``i`` reads row
+    ``source[i]`` of the annulus rays' ``radiance`` ``(N, 3)`` RGB (times the vignetting
+    ``(N,)`` and the channel gains ``bgr_gain`` ``(3,)``), then of the blind spot's
+    ``blind_bgr`` ``(B, 3)`` (times the gains), then black."""
+    n, blind = radiance.shape[0], blind_bgr.shape[0]
+    g0, g1, g2 = bgr_gain[0], bgr_gain[1], bgr_gain[2]
+    for i in range(source.shape[0]):
+        s = source[i]
+        if s < n:
+            v = vignette[s]
+            out[i, 0] = radiance[s, 2] * (v * g0)
+            out[i, 1] = radiance[s, 1] * (v * g1)
+            out[i, 2] = radiance[s, 0] * (v * g2)
+        elif s < n + blind:
+            out[i, 0] = blind_bgr[s - n, 0] * g0
+            out[i, 1] = blind_bgr[s - n, 1] * g1
+            out[i, 2] = blind_bgr[s - n, 2] * g2
+        else:
+            out[i, 0] = out[i, 1] = out[i, 2] = 0.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sensor_noise(img, noise_bytes, shot, read2, black):
+    """Sensor noise of the linear image ``img`` (flat float32, in place), then clipped to
+    ``[black, 1]``.
+
+    The noise is independent per value: a uniform draw per random byte of ``noise_bytes``
+    (none: no noise; 256 levels, as good as a Gaussian once quantised to 8 bits) with the
+    std of shot (variance ``shot`` per unit intensity) plus read noise (variance
+    ``read2``) of the value clipped at 0. (A loop without branches: it compiles to SIMD.)"""
+    # a byte b is uniform on 0..255: (b - 127.5) / 256 has the variance of U(-1/2, 1/2)
+    # to 2e-5; scaled by 2 sqrt(3) it has unit variance
+    k = np.float32(2.0 * math.sqrt(3.0) / 256.0)
+    offset = np.float32(-127.5 * 2.0 * math.sqrt(3.0) / 256.0)
+    if noise_bytes.shape[0] > 0:
+        for i in range(img.shape[0]):
+            x = max(img[i], np.float32(0.0))
+            x += (np.float32(noise_bytes[i]) * k + offset) * np.sqrt(x * shot + read2)
+            img[i] = min(max(x, black), np.float32(1.0))
+    else:
+        for i in range(img.shape[0]):
+            img[i] = min(max(img[i], black), np.float32(1.0))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _quantise(bits, table, thresholds, first, inside, out):
+    """8-bit codes ``out`` (flat uint8) of values in ``[black, 1]`` given as their float32
+    ``bits`` (flat uint32; positive floats order like their bits), 0 where ``inside`` is 0:
+    :func:`_gamma_table`'s code for the value's bucket, raised past every threshold the
+    value reaches."""
+    for i in range(bits.shape[0]):
+        if inside[i] == 0:
+            out[i] = 0
+            continue
+        b = bits[i]
+        code = table[(b >> _GAMMA_SHIFT) - first]
+        while b >= thresholds[code]:
+            code += 1
+        out[i] = code
+
+
+_GAMMA_SHIFT = 15  # float32 bits dropped per bucket of the gamma table (8 mantissa bits kept)
+
+
+@functools.lru_cache(maxsize=8)
+def _gamma_table(gamma: float) -> tuple[np.ndarray, np.ndarray, int, np.float32]:
+    """The display gamma's 8-bit encoding ``round(255 x^(1 / gamma))`` of linear values
+    ``x`` in ``[black, 1]`` as float32 bit patterns, ``black`` what encodes to 0.25 (the
+    same 8-bit black as 0):
+
+    ``thresholds`` ``(256,)`` uint32, the bits of the smallest float32 at or above
+    ``((k + 0.5) / 255)^gamma``, the value where code ``k`` turns to ``k + 1`` (the last,
+    never reached); ``table`` the code of the first value of each bucket of
+    ``2^_GAMMA_SHIFT`` bit patterns, from bucket ``first`` (``black``'s) to 1's."""
+    black = np.float32((0.25 / 255.0) ** gamma)
+    edges = ((np.arange(255) + 0.5) / 255.0) ** gamma
+    t = edges.astype(np.float32)
+    t = np.where(t.astype(np.float64) < edges, np.nextafter(t, np.float32(np.inf)), t)
+    thresholds = np.append(t.view(np.uint32), np.uint32(0xFFFFFFFF))
+    first = int(black.view(np.uint32)) >> _GAMMA_SHIFT
+    last = int(np.float32(1.0).view(np.uint32)) >> _GAMMA_SHIFT
+    low = np.arange(first, last + 1, dtype=np.uint32) << _GAMMA_SHIFT
+    table = np.searchsorted(thresholds, low, side="right").astype(np.uint8)
+    return table, thresholds, first, black
 
 
 def apply_camera_effects(
@@ -486,18 +589,17 @@ def apply_camera_effects(
     channel_gain = (gain * np.exp(effects.white_balance_jitter * draws[1:])).astype(np.float32)
     # The image is formed in OpenCV's BGR channel order (JPEG encodes BGR) and turned to RGB last.
     bgr_gain = channel_gain[::-1]
-    # Step 2: compose the vignetted optical image: a table of the source rows (annulus rays,
-    # the camera's reflection in the blind spot, black), gathered per pixel.
-    blind = len(maps.blind_bgr)
-    source = np.empty((n + blind + 1, 3), np.float32)
-    for k in range(3):  # channel by channel: numpy loops fastest along the rays
-        np.multiply(radiance[:, 2 - k], maps.vignette_rays[:, 0] * bgr_gain[k], out=source[:n, k])
-    if effects.blind_spot:
-        np.multiply(maps.blind_bgr, bgr_gain[None, :], out=source[n : n + blind])
-    else:
-        source[n : n + blind] = 0.0
-    source[-1] = 0.0
-    img = np.take(source, maps.source, axis=0).reshape(h, w, 3)
+    # Step 2: compose the vignetted optical image (vignetted radiance in the annulus, the
+    # camera's reflection in the blind spot, black elsewhere), in BGR.
+    img = np.empty((h, w, 3), np.float32)
+    _compose(
+        np.asarray(radiance, np.float32),
+        maps.vignette_rays[:, 0],
+        maps.blind_bgr if effects.blind_spot else np.zeros_like(maps.blind_bgr),
+        bgr_gain,
+        maps.source,
+        img.reshape(-1, 3),
+    )
     # Step 3: optical blur.
     if effects.blur_sigma_px > 0:
         # a (2k + 1)-tap kernel, k = round(2 sigma), at least 1 (3 taps at the default
@@ -506,28 +608,21 @@ def apply_camera_effects(
         cv2.GaussianBlur(
             img, (taps, taps), effects.blur_sigma_px, dst=img, borderType=cv2.BORDER_REPLICATE
         )
-    np.maximum(img, 0.0, out=img)
-    # Step 4: sensor noise, independent per pixel and channel: uniform draws (256 levels, from
-    # random bytes) with the std of shot + read noise (as good as Gaussian ones once quantised
-    # to 8 bits, at a fraction of the cost).
-    if effects.shot_noise > 0 or effects.read_noise > 0:
-        std = cv2.addWeighted(img, effects.shot_noise, img, 0.0, effects.read_noise**2)
-        cv2.sqrt(std, std)
-        # a byte b is uniform on 0..255: (b - 127.5) / 256 has the variance of U(-1/2, 1/2)
-        # to 2e-5; scaled by 2 sqrt(3) it has unit variance
-        k = 2.0 * math.sqrt(3.0) / 256.0
-        byte = random_bytes(rng, img.size).reshape(img.shape)
-        noise = cv2.addWeighted(byte, k, byte, 0.0, -127.5 * k, dtype=cv2.CV_32F)
-        cv2.multiply(noise, std, dst=noise)
-        cv2.add(img, noise, dst=img)
-    # Step 5: gamma and 8-bit quantisation (rounded, saturated); black beyond the rim.
-    # (clipped from below at what encodes to 0.25 rather than at 0: the same 8-bit black, and
-    # np.power is 3x slower at 0)
-    black = np.float32((0.25 / 255.0) ** effects.gamma)
-    np.clip(img, black, np.float32(1.0), out=img)
-    np.power(img, np.float32(1.0 / effects.gamma), out=img)
-    bgr = cv2.convertScaleAbs(img, alpha=255.0)
-    cv2.bitwise_and(bgr, maps.inside, dst=bgr)
+    # Step 4: sensor noise (shot + read), clipped to [black, 1] (black: what encodes to 0.25,
+    # the same 8-bit black as 0).
+    table, thresholds, first, black = _gamma_table(float(effects.gamma))
+    noisy = effects.shot_noise > 0 or effects.read_noise > 0
+    flat = img.reshape(-1)
+    _sensor_noise(
+        flat,
+        random_bytes(rng, img.size) if noisy else np.zeros(0, np.uint8),
+        np.float32(effects.shot_noise),
+        np.float32(effects.read_noise**2),
+        black,
+    )
+    # Step 5: gamma and 8-bit quantisation (rounded); black beyond the rim.
+    bgr = np.empty((h, w, 3), np.uint8)
+    _quantise(flat.view(np.uint32), table, thresholds, first, maps.inside.reshape(-1), bgr.reshape(-1))
     # Step 6: JPEG compression.
     if effects.jpeg_quality > 0:
         ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(effects.jpeg_quality)])

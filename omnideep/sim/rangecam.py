@@ -28,6 +28,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 from scipy import special
 
@@ -186,10 +187,15 @@ class MaterialReflectivity:
         """``(N,)`` float32 reflectivity of the triangles ``(N,)`` of ``scene`` (as
         :meth:`Scene.intersect` returns them; 0 for a miss): :meth:`of_materials` of their
         materials, through a per-triangle table kept for the last scene."""
+        return np.take(self.triangle_table(scene), triangle)
+
+    def triangle_table(self, scene: Scene) -> np.ndarray:
+        """``(T + 1,)`` float32 reflectivity of each triangle of ``scene`` (0 for the miss
+        row), kept for the last scene."""
         if self._per_triangle is None or self._per_triangle[0] is not scene:
             table = self.of_materials(scene.triangle_materials(np.arange(scene.num_triangles + 1)))
             self._per_triangle = (scene, table)
-        return np.take(self._per_triangle[1], triangle)
+        return self._per_triangle[1]
 
     def __call__(self, hits: Hits) -> np.ndarray:
         return self.of_materials(hits.material)
@@ -255,13 +261,6 @@ class RangeCameraGeometry:
         """``(3, H*W)`` float32 :attr:`rays_robot` as contiguous component rows."""
         return np.ascontiguousarray(self.rays_robot.T)
 
-    @functools.cached_property
-    def ray_of_pixel(self) -> np.ndarray:
-        """``(H*W,)`` int64 the ray of each row-major pixel (the inverse of :attr:`pixel_index`)."""
-        inverse = np.empty_like(self.pixel_index)
-        inverse[self.pixel_index] = np.arange(len(inverse))
-        return inverse
-
 
 @functools.lru_cache(maxsize=8)
 def range_camera_geometry(config: RangeCameraConfig) -> RangeCameraGeometry:
@@ -292,18 +291,52 @@ def _floor_fan(config: RangeCameraConfig) -> FloorFan | None:
     return FloorFan(geometry.rays_robot, config.position[2])
 
 
-def _robot_normals(scene: Scene, yaw: float) -> np.ndarray:
-    """``(3, T + 1)`` float32 planar unit normals of the scene's triangles (0 for the miss
-    row) in the frame of a robot heading ``yaw`` radians."""
-    n = scene.triangle_normals(np.arange(scene.num_triangles + 1))
-    c, s = np.float32(math.cos(yaw)), np.float32(math.sin(yaw))
-    out = np.empty_like(n)
-    np.multiply(n[0], c, out=out[0])
-    out[0] += s * n[1]
-    np.multiply(n[1], c, out=out[1])
-    out[1] -= s * n[0]
-    out[2] = n[2]
-    return out
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _depth_image(
+    t, triangle, ray_z, rays, normals, cos_yaw, sin_yaw, rho, rho_per_ray, bits, quantiles,
+    noise, ranges, min_cos, min_signal, keep_bits, pixel_index, out,
+):
+    """Steps 3-5 of :func:`render_range_camera` per ray (float32 throughout), scattered into
+    the row-major image ``out`` ``(H*W,)``: z depth, noise, dropouts.
+
+    ``t``, ``triangle`` ``(N,)``: the cast; ``ray_z`` ``(N,)``; ``rays`` ``(3, N)`` planar
+    robot-frame rays; ``normals`` ``(3, T + 1)`` planar world normals (0 for the miss row),
+    turned into the robot frame by ``cos_yaw, sin_yaw``; ``rho``: ``(T + 1,)`` per triangle or
+    ``(N,)`` per ray (``rho_per_ray``); ``bits`` ``(2N,)`` uint16: normal quantile indices,
+    then dropout draws; ``noise`` ``(3,)`` ``(a, b, c)``; ``ranges`` ``(2,)`` min and max."""
+    n_tri = normals.shape[1] - 1
+    zero = np.float32(0.0)
+    tiny = np.float32(1e-3)
+    for i in range(t.shape[0]):
+        tri = triangle[i]
+        value = zero
+        if tri < n_tri:
+            depth = t[i] * ray_z[i]
+            sigma = noise[2] * depth
+            sigma += noise[1]
+            sigma *= depth
+            sigma += noise[0]
+            noisy = quantiles[bits[i]] * sigma + depth
+            # the normal in the robot frame against the robot-frame ray (either side)
+            n0, n1 = normals[0, tri], normals[1, tri]
+            cos_inc = abs(
+                (n0 * cos_yaw + sin_yaw * n1) * rays[0, i]
+                + (n1 * cos_yaw - sin_yaw * n0) * rays[1, i]
+                + normals[2, tri] * rays[2, i]
+            )
+            near = max(depth, tiny)
+            near *= near
+            signal = (rho[i] if rho_per_ray else rho[tri]) * cos_inc
+            signal /= near
+            if (
+                depth >= ranges[0]
+                and depth <= ranges[1]
+                and cos_inc >= min_cos
+                and signal >= min_signal
+                and bits[t.shape[0] + i] >= keep_bits
+            ):
+                value = max(noisy, tiny)
+        out[pixel_index[i]] = value
 
 
 def render_range_camera(
@@ -333,44 +366,39 @@ def render_range_camera(
     fan = _floor_fan(config) if scene.floor_shortcut else None
     clear = None if fan is None else fan.clear(scene, rays[0, :2], float(pose[2]))
     t, triangle = scene.intersect(rays, clear=clear)
-    hit = triangle < scene.num_triangles
-    # Step 3: z depth along the optical axis (inf for a miss).
-    depth = t * geometry.ray_z
-    # Step 4: noise growing with depth.
-    finite = np.where(hit, depth, np.float32(0.0))
-    sigma = np.float32(config.noise_c) * finite
-    sigma += np.float32(config.noise_b)
-    sigma *= finite
-    sigma += np.float32(config.noise_a)
-    # one draw of 2 x 16 random bits per ray: a normal quantile (standard_normal_table's)
-    # and the random dropout (a 1 / 65536 grid of uniform values)
-    bits = random_bytes(rng, 4 * len(depth)).view(np.uint16)
-    noisy = np.take(_NORMAL_QUANTILES, bits[: len(depth)])
-    noisy *= sigma
-    noisy += depth
-    # Step 5: dropouts.
-    # (the normals turned into the robot frame, per triangle, meet the robot-frame rays'
-    # contiguous components; either side: only |cos| matters)
-    n = np.take(_robot_normals(scene, float(pose[2])), triangle, axis=1)  # (3, N)
-    d = geometry.planar_rays
-    cos_inc = n[0] * d[0]
-    cos_inc += n[1] * d[1]
-    cos_inc += n[2] * d[2]
-    np.abs(cos_inc, out=cos_inc)
+    # Steps 3-5 in one pass per ray: z depth along the optical axis, noise growing with depth
+    # (2 x 16 random bits per ray: a normal quantile, standard_normal_table's, and the random
+    # dropout on a 1 / 65536 grid), dropouts (the normals turned into the robot frame meet
+    # the robot-frame rays; either side: only |cos| matters).
+    bits = random_bytes(rng, 4 * len(t)).view(np.uint16)
     if reflectivity is None:
-        rho = np.float32(config.default_reflectivity)
+        rho, per_ray = np.full(scene.num_triangles + 1, config.default_reflectivity, np.float32), False
     elif isinstance(reflectivity, MaterialReflectivity):
-        rho = reflectivity.of_triangles(scene, triangle)
+        rho, per_ray = reflectivity.triangle_table(scene), False
     else:
-        rho = np.asarray(reflectivity(scene.hits(rays, t, triangle)), np.float32)
-    near = np.maximum(finite, np.float32(1e-3))
-    near *= near
-    signal = rho * cos_inc
-    signal /= near
-    keep = (depth >= config.min_range) & (depth <= config.max_range)  # False for misses
-    keep &= cos_inc >= np.float32(math.cos(math.radians(config.max_incidence_deg)))
-    keep &= signal >= np.float32(config.min_signal)
-    keep &= bits[len(depth) :] >= min(round(config.dropout_rate * 65536.0), 65536)
-    np.maximum(noisy, np.float32(1e-3), out=noisy)
-    np.copyto(noisy, np.float32(0.0), where=~keep)
-    return np.take(noisy, geometry.ray_of_pixel).reshape(config.height, config.width)
+        rho = np.asarray(reflectivity(scene.hits(rays, t, triangle)), np.float32).reshape(-1)
+        per_ray = True
+        if rho.shape != t.shape:
+            raise ValueError(f"reflectivity must return ({len(t)},) values, got {rho.shape}")
+    out = np.empty(config.height * config.width, np.float32)
+    _depth_image(
+        t,
+        triangle,
+        geometry.ray_z,
+        geometry.planar_rays,
+        scene.triangle_normals(np.arange(scene.num_triangles + 1)),
+        np.float32(math.cos(float(pose[2]))),
+        np.float32(math.sin(float(pose[2]))),
+        rho,
+        per_ray,
+        bits,
+        _NORMAL_QUANTILES,
+        np.array([config.noise_a, config.noise_b, config.noise_c], np.float32),
+        np.array([config.min_range, config.max_range], np.float32),
+        np.float32(math.cos(math.radians(config.max_incidence_deg))),
+        np.float32(config.min_signal),
+        min(round(config.dropout_rate * 65536.0), 65536),
+        geometry.pixel_index,
+        out,
+    )
+    return out.reshape(config.height, config.width)

@@ -27,6 +27,9 @@ one origin (the range camera's) with a conservative test: the horizontal distanc
 floor point against the free run, along the ray's azimuth, of a raster of the footprints of
 every other triangle below the origin (:class:`FootprintRaster`).
 
+The per-ray work around the ray caster (raster lookups, the floor shortcut's steps, the
+fan, :meth:`Scene.hits`) is compiled: numba ``njit`` kernels, one loop over the rays each.
+
 World frame: metres, ``z`` up, the floor at ``z = 0`` (docs/CONVENTIONS.md).
 """
 
@@ -35,7 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
+import numba
 import numpy as np
 import open3d as o3d
 
@@ -56,6 +59,7 @@ _FLOOR_CELL = 0.02  # metres per cell of the floor raster
 _FLOOR_MARGIN = 1e-3  # metres: a floor point this close to a triangle edge is cast in full
 _TIE_MARGIN = 1e-3  # metres along the ray: a floor and another hit this close are cast in full
 _FOOTPRINT_CELL = 0.02  # metres per cell of the footprint raster of clear-ray tests
+_NO_FLOOR = -2  # FloorRaster.NONE, for the compiled lookups
 
 
 @dataclass
@@ -198,7 +202,7 @@ class FloorRaster:
         margin: metres (see above).
     """
 
-    NONE = -2
+    NONE = _NO_FLOOR
     UNSURE = -1
 
     def __init__(self, vertices: np.ndarray, ids: np.ndarray, *, cell: float, margin: float) -> None:
@@ -242,34 +246,48 @@ class FloorRaster:
             owner[ix[full], iy[full]] = tid
         owner[(touch > 0) & ~((inside == 1) & (touch == 1))] = self.UNSURE
         self.owner = owner
-        if max(self.shape) >= 32767:
-            raise ValueError(f"FloorRaster: a floor of {self.shape} cells is too large for cv2.remap")
-        self._map = np.ascontiguousarray(owner.T, np.float32)  # rows: y, columns: x
+        self._owner = owner.astype(np.int32)  # what lookups read (half the memory)
+        # float32 lookups (:func:`_cell_index`): the first cell centre and cells per metre
+        self._start = np.array([self.origin[0] + self.cell / 2, self.origin[1] + self.cell / 2], np.float32)
+        self._inv_cell = np.float32(1.0 / self.cell)
 
     def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """``(N,)`` int64 floor triangle (or :attr:`NONE` / :attr:`UNSURE`) at float32 points
         ``(N,)`` (any value off the grid, ``inf`` and ``nan`` included, gives :attr:`NONE`)."""
-        # cv2.remap does the scaling, rounding, bounds and gather in one pass; the map holds
-        # the owners as float32 (exact below 2^24), cell (i, j) at column i, row j; its
-        # nearest-neighbour rounding of (x - origin) / cell - 1/2 gives the floor of it.
-        n = len(x)
-        width = 1024  # remap's maps are 2D, each side below 2^15: rows of 1024 points
-        pad = -(-max(n, 1) // width) * width
-        u = np.full(pad, -1.0, np.float32)  # padding reads off the grid
-        v = np.full(pad, -1.0, np.float32)
-        np.subtract(x, np.float32(self.origin[0] + self.cell / 2), out=u[:n])
-        u[:n] *= np.float32(1.0 / self.cell)
-        np.subtract(y, np.float32(self.origin[1] + self.cell / 2), out=v[:n])
-        v[:n] *= np.float32(1.0 / self.cell)
-        owner = cv2.remap(
-            self._map,
-            u.reshape(-1, width),
-            v.reshape(-1, width),
-            cv2.INTER_NEAREST,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=float(self.NONE),
-        )
-        return owner.reshape(-1)[:n].astype(np.int64)
+        x, y = np.asarray(x, np.float32).reshape(-1), np.asarray(y, np.float32).reshape(-1)
+        if x.shape != y.shape:
+            raise ValueError(f"FloorRaster.lookup needs x and y of one shape, got {x.shape} and {y.shape}")
+        out = np.empty(len(x), np.int64)
+        _floor_owners(x, y, self._owner, self._start, self._inv_cell, out)
+        return out
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _cell_index(x, start, inv_cell, size):
+    """The cell (0 .. ``size - 1``, else -1) of a raster whose cells are ``1 / inv_cell``
+    metres wide, the first centred at ``start``, that float32 coordinate ``x`` rounds to
+    (the nearest centre, ties to even; ``inf`` and ``nan``: -1)."""
+    u = (x - start) * inv_cell
+    if not abs(u) < np.float32(1e9):
+        return -1
+    i = int(np.rint(u))
+    return i if 0 <= i < size else -1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _floor_owner(owner, start, inv_cell, x, y):
+    """:meth:`FloorRaster.lookup` of one point (``owner``: the raster's ``(nx, ny)``
+    cells, ``start`` ``(2,)``)."""
+    i = _cell_index(x, start[0], inv_cell, owner.shape[0])
+    j = _cell_index(y, start[1], inv_cell, owner.shape[1])
+    return _NO_FLOOR if i < 0 or j < 0 else owner[i, j]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _floor_owners(x, y, owner, start, inv_cell, out):
+    """:meth:`FloorRaster.lookup` of points ``(N,)`` into ``out`` ``(N,)``."""
+    for k in range(x.shape[0]):
+        out[k] = _floor_owner(owner, start, inv_cell, x[k], y[k])
 
 
 class FootprintRaster:
@@ -295,8 +313,6 @@ class FootprintRaster:
         self.origin = corners.min(axis=0) - grow - self.cell
         top = corners.max(axis=0) + grow + self.cell
         nx, ny = (int(k) for k in np.ceil((top - self.origin) / self.cell))
-        if max(nx, ny) >= 32767:
-            raise ValueError(f"FootprintRaster: a plan of {(nx, ny)} cells is too large for cv2.remap")
         # rows: y, columns: x. Each box counts once in every cell it overlaps: +1/-1 at its
         # corners of a difference table, summed up along both axes.
         i0 = np.floor((lo - self.origin) / self.cell).astype(np.int64)  # first cell (x, y)
@@ -306,24 +322,54 @@ class FootprintRaster:
             np.add.at(diff, (cy[:, 1], cx[:, 0]), sign)
         count = np.cumsum(np.cumsum(diff, axis=0), axis=1)[:ny, :nx]
         self.occupied = (count > 0).astype(np.uint8)
+        self._start = np.array([self.origin[0] + self.cell / 2, self.origin[1] + self.cell / 2], np.float32)
+        self._inv_cell = np.float32(1.0 / self.cell)
 
     def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """``(R, C)`` uint8 occupancy (1: some box reaches the cell; off the raster, ``inf``
-        and ``nan`` included: 1) at float32 points ``(R, C)``, ``R, C < 32767``."""
-        if np.shape(x) != np.shape(y) or np.ndim(x) != 2 or max(np.shape(x)) >= 32767:
+        and ``nan`` included: 1) at float32 points ``(R, C)``."""
+        if np.shape(x) != np.shape(y) or np.ndim(x) != 2:
             raise ValueError(
-                f"FootprintRaster.lookup needs x and y of one 2D shape under 32767, got "
-                f"{np.shape(x)} and {np.shape(y)}"
+                f"FootprintRaster.lookup needs x and y of one 2D shape, got {np.shape(x)} and {np.shape(y)}"
             )
-        # cv2.remap rounds to the nearest cell centre: (x - origin) / cell - 1/2 picks the cell
-        # a point lies in, or a neighbour at a cell's edge (FootprintRaster users grow by a cell)
-        u = np.subtract(x, np.float32(self.origin[0] + self.cell / 2), dtype=np.float32)
-        u *= np.float32(1.0 / self.cell)
-        v = np.subtract(y, np.float32(self.origin[1] + self.cell / 2), dtype=np.float32)
-        v *= np.float32(1.0 / self.cell)
-        return cv2.remap(
-            self.occupied, u, v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=1
+        out = np.empty(np.shape(x), np.uint8)
+        _occupancy(
+            np.asarray(x, np.float32).reshape(-1), np.asarray(y, np.float32).reshape(-1),
+            self.occupied, self._start, self._inv_cell, out.reshape(-1),
         )
+        return out
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _occupied(occupied, start, inv_cell, x, y):
+    """:meth:`FootprintRaster.lookup` of one point (``occupied``: the raster's ``(ny, nx)``
+    cells, ``start`` ``(2,)``): 1 off the raster."""
+    i = _cell_index(x, start[0], inv_cell, occupied.shape[1])
+    j = _cell_index(y, start[1], inv_cell, occupied.shape[0])
+    return 1 if i < 0 or j < 0 else occupied[j, i]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _occupancy(x, y, occupied, start, inv_cell, out):
+    """:meth:`FootprintRaster.lookup` of points ``(N,)`` into ``out`` ``(N,)``."""
+    for k in range(x.shape[0]):
+        out[k] = _occupied(occupied, start, inv_cell, x[k], y[k])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _fan_clear(cos_az, sin_az, radii, ox, oy, occupied, start, inv_cell, bins, reach, out):
+    """:meth:`FloorFan.clear`: each bin's free run (the distance of its first occupied
+    sample ``radii`` along ``(cos_az, sin_az)`` from ``(ox, oy)``, ``inf`` where none is),
+    then ray ``i`` clear where ``reach[i]`` lies within its bin's run."""
+    free = np.empty(cos_az.shape[0], np.float32)
+    for b in range(cos_az.shape[0]):
+        free[b] = np.inf
+        for k in range(radii.shape[0]):
+            if _occupied(occupied, start, inv_cell, cos_az[b] * radii[k] + ox, sin_az[b] * radii[k] + oy):
+                free[b] = radii[k]
+                break
+    for i in range(bins.shape[0]):
+        out[i] = reach[i] < free[bins[i]]
 
 
 class FloorFan:
@@ -399,20 +445,88 @@ class FloorFan:
         beyond included), for the body at world heading ``yaw`` (radians) with the rays'
         origin at ``origin_xy`` ``(2,)`` (metres, world)."""
         raster = scene.footprints(self.height, self.grow)
-        # Step 1: the fan's samples in the world, bins x samples (a sentinel column off the map).
         az = self.bin_azimuth + yaw
-        x = np.empty((len(az), len(self.radii) + 1), np.float32)
-        y = np.empty_like(x)
-        np.multiply.outer(np.cos(az).astype(np.float32), self.radii, out=x[:, :-1])
-        x[:, :-1] += np.float32(origin_xy[0])
-        np.multiply.outer(np.sin(az).astype(np.float32), self.radii, out=y[:, :-1])
-        y[:, :-1] += np.float32(origin_xy[1])
-        x[:, -1] = y[:, -1] = np.inf
-        # Step 2: each bin's free run (the sentinel is always occupied).
-        first = np.argmax(raster.lookup(x, y), axis=1)
-        free = np.take(np.append(self.radii, np.float32(np.inf)), first)
-        # Step 3: the rays whose floor point lies well within their bin's free run.
-        return self.reach < np.take(free, self.bin)
+        out = np.empty(len(self.bin), bool)
+        _fan_clear(
+            np.cos(az).astype(np.float32), np.sin(az).astype(np.float32), self.radii,
+            np.float32(origin_xy[0]), np.float32(origin_xy[1]), raster.occupied, raster._start,
+            raster._inv_cell, self.bin, self.reach, out,
+        )
+        return out
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _fill_hits(
+    rays, t, triangle, normals, first_vertex, viewpoint, shared_origin, tri_semantic,
+    tri_object, tri_material, point, normal, semantic, object_id, material, hit,
+):
+    """:meth:`Scene.hits` per ray: the planar ``(3, N)`` hit ``point`` (the origin for a
+    miss), the ``normal`` of the hit triangle facing the ray's origin (per triangle from
+    ``viewpoint`` ``(3,)`` if ``shared_origin``: the side the viewpoint lies on; else by
+    the ray's direction) and the per-triangle attributes (the tables' last row: misses).
+
+    ``normals``, ``first_vertex``: ``(3, T + 1)`` planar unit normals and first corners of
+    the triangles (0 for the miss row)."""
+    n_tri = normals.shape[1] - 1
+    zero = np.float32(0.0)
+    for i in range(rays.shape[0]):
+        tri = triangle[i]
+        is_hit = tri < n_tri
+        d = t[i] if is_hit else zero
+        for k in range(3):
+            point[k, i] = rays[i, 3 + k] * d + rays[i, k]
+        n0, n1, n2 = normals[0, tri], normals[1, tri], normals[2, tri]
+        if shared_origin:  # n . (v0 - o) > 0: the viewpoint lies behind the normal
+            side = zero + n0 * (first_vertex[0, tri] - viewpoint[0])
+            side += n1 * (first_vertex[1, tri] - viewpoint[1])
+            side += n2 * (first_vertex[2, tri] - viewpoint[2])
+            flip = side > 0
+        else:
+            flip = n0 * rays[i, 3] + n1 * rays[i, 4] + n2 * rays[i, 5] > 0
+        if flip:
+            n0, n1, n2 = -n0, -n1, -n2
+        normal[0, i], normal[1, i], normal[2, i] = n0, n1, n2
+        semantic[i] = tri_semantic[tri]
+        object_id[i] = tri_object[tri]
+        material[i] = tri_material[tri]
+        hit[i] = is_hit
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _floor_points(rays, owner, start, inv_cell, clear, t_floor, floor_owner, cast):
+    """Step 1 of :meth:`Scene.intersect`'s floor shortcut: the distance ``t_floor`` ``(N,)``
+    along each ray ``(N, 6)`` to ``z = 0`` (> 0: downward from above or upward from below;
+    the floor is hit from either side) and the :class:`FloorRaster` cell's ``floor_owner``
+    there; the rays to cast into ``cast`` (all but the ``clear`` ones, if given, whose floor
+    triangle is sure); returns their count."""
+    use_clear = clear.shape[0] > 0
+    count = 0
+    for i in range(rays.shape[0]):
+        t = -(rays[i, 2] / rays[i, 5])
+        f = _floor_owner(owner, start, inv_cell, rays[i, 3] * t + rays[i, 0], rays[i, 4] * t + rays[i, 1])
+        t_floor[i], floor_owner[i] = t, f
+        if not (use_clear and clear[i] and f >= 0 and t > 0):
+            cast[count] = i
+            count += 1
+    return count
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _choose_floor(t_floor, floor_owner, t, triangle, margin, redo):
+    """Step 3 of the floor shortcut, in place on the cast's ``t`` and ``triangle``: the
+    floor where it is nearer than the other hit by more than ``margin`` (metres) and its
+    cell is sure; the rays to cast again in full into ``redo`` (near a tie or on an unsure
+    cell, and not starting below the floor); returns their count."""
+    count = 0
+    for i in range(t.shape[0]):
+        gap = t_floor[i] - t[i]  # -inf where the other cast missed
+        f = floor_owner[i]
+        if gap < -margin and f >= 0 and t_floor[i] > 0:
+            t[i], triangle[i] = t_floor[i], f
+        elif gap <= margin and f != _NO_FLOOR and t_floor[i] >= 0:
+            redo[count] = i
+            count += 1
+    return count
 
 
 class Scene:
@@ -454,7 +568,7 @@ class Scene:
         )  # (3, T + 1) planar
         self.nthreads = nthreads
         self._scene = _open3d_scene(self.vertices, self.triangles)
-        self._first_vertex: np.ndarray | None = None  # (3, T + 1), for _facing_normals
+        self._first_vertex: np.ndarray | None = None  # (3, T + 1) planar, for hits
         self._footprints: dict[tuple[float, float], FootprintRaster] = {}
         # The floor shortcut: a hierarchy without the floor triangles (z = 0, facing up)
         # and the floor raster.
@@ -554,66 +668,36 @@ class Scene:
         self, rays: np.ndarray, floor: FloorRaster, clear: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`intersect` through the hierarchy without the floor plus the analytic floor."""
-        # Step 1: where each ray meets z = 0 (t_floor > 0: downward from above, or upward
-        # from below; the floor is hit from either side), and the floor triangle there.
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            t_floor = np.divide(rays[:, 2], rays[:, 5])
-            np.negative(t_floor, out=t_floor)
-            fx = rays[:, 3] * t_floor
-            fx += rays[:, 0]
-            fy = rays[:, 4] * t_floor
-            fy += rays[:, 1]
-        owner = floor.lookup(fx, fy)
-        # Step 2: the nearest hit that is not the floor. A clear ray on a sure floor triangle
-        # has none before the floor (and 1 mm beyond): it reads as a miss, which step 3 turns
-        # into the floor hit that the cast would have given.
-        if clear is None:
-            t, triangle = self._cast(self._rest, rays)
+        n = len(rays)
+        # Step 1: where each ray meets z = 0 and the floor triangle there; the rays to cast
+        # (a clear ray on a sure floor triangle has nothing before the floor: not cast).
+        t_floor, owner = np.empty(n, np.float32), np.empty(n, np.int64)
+        cast = np.empty(n, np.int64)
+        count = _floor_points(
+            rays, floor._owner, floor._start, floor._inv_cell, clear if clear is not None else np.zeros(0, bool),
+            t_floor, owner, cast,
+        )
+        # Step 2: the nearest hit that is not the floor (a ray not cast reads as a miss).
+        if count == n:
+            t_rest, tri_rest = self._cast(self._rest, rays)
         else:
-            skip = owner >= 0
-            skip &= t_floor > 0
-            skip &= clear
-            cast = np.flatnonzero(~skip)
-            t = np.full(len(rays), np.inf, np.float32)
-            triangle = np.full(len(rays), self.num_triangles, np.int64)
-            if len(cast):
-                t[cast], triangle[cast] = self._cast(self._rest, np.take(rays, cast, axis=0))
-        # Step 3: the floor wins where it is clearly nearer than the other hit and lies
-        # inside one floor triangle; where the floor is unsure, the two are near a tie or the
-        # ray starts on the floor, the ray is cast through the full hierarchy.
-        gap = t_floor - t  # -inf where the other cast missed
-        margin = np.float32(_TIE_MARGIN)
-        on_floor = gap < -margin
-        on_floor &= owner >= 0
-        on_floor &= t_floor > 0
-        redo = gap <= margin
-        redo &= owner != FloorRaster.NONE
-        redo &= t_floor >= 0
-        redo &= ~on_floor
-        np.copyto(t, t_floor, where=on_floor)
-        np.copyto(triangle, owner, where=on_floor)
-        idx = np.flatnonzero(redo)
-        if len(idx):
-            t[idx], triangle[idx] = self._cast(self._scene, np.ascontiguousarray(rays[idx]))
-        return t, triangle
+            t_rest, tri_rest = np.full(n, np.inf, np.float32), np.full(n, self.num_triangles, np.int64)
+            if count:
+                cast = cast[:count]
+                t_rest[cast], tri_rest[cast] = self._cast(self._rest, np.take(rays, cast, axis=0))
+        # Step 3: the floor where it is clearly nearer; rays near a tie, on an unsure floor
+        # cell or starting on the floor are cast through the full hierarchy.
+        redo = np.empty(n, np.int64)
+        count = _choose_floor(t_floor, owner, t_rest, tri_rest, np.float32(_TIE_MARGIN), redo)
+        if count:
+            idx = redo[:count]
+            t_rest[idx], tri_rest[idx] = self._cast(self._scene, np.take(rays, idx, axis=0))
+        return t_rest, tri_rest
 
     def triangle_normals(self, triangle: np.ndarray) -> np.ndarray:
         """``(3, N)`` float32 planar unit normals of triangles ``(N,)`` (indices as
         :meth:`intersect` returns them; 0 for a miss), on the side their winding gives."""
         return np.take(self._normal, triangle, axis=1)
-
-    def _facing_normals(self, viewpoint: np.ndarray) -> np.ndarray:
-        """``(3, T + 1)`` float32 planar unit normals turned towards ``viewpoint`` ``(3,)``
-        (the side a ray from it meets; 0 for the miss row)."""
-        o = np.asarray(viewpoint, np.float32).reshape(3)
-        if self._first_vertex is None:
-            self._first_vertex = np.ascontiguousarray(
-                np.concatenate([self.vertices[self.triangles[:, 0]], np.zeros((1, 3), np.float32)]).T
-            )
-        side = np.zeros(self.num_triangles + 1, np.float32)
-        for k in range(3):  # n . (v0 - o): > 0 where the viewpoint lies behind the normal
-            side += self._normal[k] * (self._first_vertex[k] - o[k])
-        return np.where(side > 0, -self._normal, self._normal)
 
     def triangle_materials(self, triangle: np.ndarray) -> np.ndarray:
         """``(N,)`` int32 material of triangles ``(N,)`` (as :meth:`intersect` returns them;
@@ -651,28 +735,31 @@ class Scene:
                 are turned to face it once per triangle instead of once per ray (the same
                 sides, but for rays that graze a plane through the viewpoint).
         """
-        hit = triangle < self.num_triangles
-        t0 = np.where(hit, t, np.float32(0.0))
-        # planar (3, N) hit points and normals; the normal is turned to face the ray's origin
-        point = np.empty((3, len(t)), np.float32)
-        for k in range(3):
-            np.multiply(rays[:, 3 + k], t0, out=point[k])
-            point[k] += rays[:, k]
-        if viewpoint is not None:
-            normal = np.take(self._facing_normals(viewpoint), triangle, axis=1)
-        else:
-            normal = self.triangle_normals(triangle)
-            dot = normal[0] * rays[:, 3]
-            dot += normal[1] * rays[:, 4]
-            dot += normal[2] * rays[:, 5]
-            np.negative(normal, out=normal, where=dot > 0)
+        rays = self._check_rays(rays)
+        n = len(rays)
+        if np.shape(t) != (n,) or np.shape(triangle) != (n,):
+            raise ValueError(f"hits needs t and triangle of shape ({n},), got {np.shape(t)}, {np.shape(triangle)}")
+        if self._first_vertex is None:
+            self._first_vertex = np.ascontiguousarray(
+                np.concatenate([self.vertices[self.triangles[:, 0]], np.zeros((1, 3), np.float32)]).T
+            )
+        point, normal = np.empty((3, n), np.float32), np.empty((3, n), np.float32)
+        semantic, hit = np.empty(n, np.uint8), np.empty(n, bool)
+        object_id, material = np.empty(n, np.int32), np.empty(n, np.int32)
+        _fill_hits(
+            rays, np.asarray(t, np.float32), np.asarray(triangle, np.int64), self._normal,
+            self._first_vertex,
+            np.zeros(3, np.float32) if viewpoint is None else np.asarray(viewpoint, np.float32).reshape(3),
+            viewpoint is not None, self._semantic, self._object, self._material,
+            point, normal, semantic, object_id, material, hit,
+        )
         return Hits(
             t=t,
             point=point.T,
             normal=normal.T,
-            semantic=np.take(self._semantic, triangle),
-            object_id=np.take(self._object, triangle),
-            material=np.take(self._material, triangle),
+            semantic=semantic,
+            object_id=object_id,
+            material=material,
             hit=hit,
             triangle=triangle,
         )

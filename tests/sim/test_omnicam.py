@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -153,6 +154,34 @@ def test_ideal_effects_are_gamma_only_and_black_outside_the_rim(geometry):
     assert (rgb[outside] == 0).all()
     blind = geometry.radius < geometry.r_min - 1
     assert rgb[blind].mean() < 0.6 * expected  # the camera's dark reflection
+
+
+@pytest.mark.parametrize("gamma", [2.2, 1.0, 0.5])
+def test_gamma_encoding_rounds_the_power_law_to_8_bits(geometry, gamma):
+    # every linear value from below black to above white, gamma only: 255 x^(1 / gamma)
+    # rounded, clipped to 0..255 (ties and float rounding may differ by one level)
+    n = len(geometry.pixel_index)
+    x = np.geomspace(1e-9, 1.2, n).astype(np.float32)
+    effects = dataclasses.replace(CameraEffects.ideal(), gamma=gamma, blind_spot=False)
+    rgb = apply_camera_effects(np.repeat(x[:, None], 3, axis=1), geometry, effects, np.random.default_rng(0))
+    got = rgb.reshape(-1, 3)[geometry.pixel_index]
+    expected = np.clip(np.rint(255 * np.clip(x.astype(np.float64), 0, 1) ** (1 / gamma)), 0, 255)
+    diff = np.abs(got.astype(int) - expected[:, None].astype(int))
+    assert diff.max() <= 1 and (diff > 0).mean() < 1e-3
+    assert got[0].max() == 0 and got[-1].min() == 255
+
+
+def test_world_rays_equal_the_rotation_to_float32_rounding(geometry):
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        x, y, yaw = rng.uniform(-30, 30), rng.uniform(-30, 30), rng.uniform(-math.pi, math.pi)
+        rays = world_rays(np.array([x, y, yaw]), geometry.rays_robot, np.array([0.1, -0.2, HEIGHT]))
+        r = geometry.rays_robot.astype(np.float64)
+        c, s = math.cos(yaw), math.sin(yaw)
+        expected = np.stack([c * r[:, 0] - s * r[:, 1], s * r[:, 0] + c * r[:, 1], r[:, 2]], axis=1)
+        np.testing.assert_allclose(rays[:, 3:], expected, rtol=0, atol=3e-7)
+        origin = [x + c * 0.1 + s * 0.2, y + s * 0.1 - c * 0.2, HEIGHT]
+        np.testing.assert_allclose(rays[:, :3], np.tile(origin, (len(r), 1)), rtol=1e-6)
 
 
 def test_effects_add_noise_vignetting_and_jpeg(geometry):

@@ -168,3 +168,22 @@ def test_floor_raster_marks_edges_unsure_and_outside_none():
     )
     with pytest.raises(ValueError, match=r"\(T, 3, 2\)"):
         FloorRaster(corners[:, :, :1], np.array([7, 9]), cell=0.05, margin=1e-3)
+    assert raster.lookup(np.float32([np.nan, -np.inf]), np.float32([0.5, 0.5])).tolist() == [
+        FloorRaster.NONE
+    ] * 2
+
+
+def test_floor_raster_lookup_reads_the_cell_each_point_lies_in():
+    corners = np.array([[[0, 0], [3, 0], [3, 2]], [[0, 0], [3, 2], [0, 2]]], np.float64)
+    raster = FloorRaster(corners, np.array([4, 5]), cell=0.02, margin=1e-3)
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-0.5, 3.5, 20000).astype(np.float32)
+    y = rng.uniform(-0.5, 2.5, 20000).astype(np.float32)
+    u = (x.astype(np.float64) - raster.origin[0]) / raster.cell
+    v = (y.astype(np.float64) - raster.origin[1]) / raster.cell
+    away = (np.abs(u - np.round(u)) > 1e-3) & (np.abs(v - np.round(v)) > 1e-3)  # off cell edges
+    i, j = np.floor(u).astype(int), np.floor(v).astype(int)
+    on = (i >= 0) & (i < raster.shape[0]) & (j >= 0) & (j < raster.shape[1])
+    expected = np.full(len(x), FloorRaster.NONE)
+    expected[on] = raster.owner[i[on], j[on]]
+    np.testing.assert_array_equal(raster.lookup(x, y)[away], expected[away])
