@@ -10,8 +10,11 @@ The :class:`Arbiter` runs a mission (a list of them) one frame at a time:
    the laser's hits are marked as obstacles (``laser_safety``) and the blind disc of the
    bird's-eye grid is then filled from earlier frames (``memory``);
 2. **activation**: before a behavior starts, the place recogniser (place probabilities
-   averaged over the last ``place_window`` frames) must report one of its start places,
-   else the behavior is *rejected* (reported, and the mission moves on);
+   averaged over the last ``place_window`` frames) must report one of its start places;
+   if it does not, the robot turns in place once around (``look_turn_rate``, at most
+   ``look_frames`` frames: the place model sees the rotated image of the same place) and
+   the place averaged over the whole turn decides; still not one of them, the behavior is
+   *rejected* (reported, and the mission moves on);
 3. **stages**: the active stage runs every frame; **obstacle avoidance**
    (:class:`omnideep.navigation.avoidance.ObstacleAvoidance`) overrides its command while the
    path along the heading the stage steers to (its turn rate times ``steer_horizon``) is
@@ -42,7 +45,14 @@ from omnideep.classes import PLACE
 from omnideep.config import check_fields, config_from_dict
 from omnideep.navigation.avoidance import AvoidanceConfig, ObstacleAvoidance, with_laser_obstacles
 from omnideep.navigation.behavior import Stage
-from omnideep.navigation.command import DEFAULT_LIMITS, STOP, Command, RobotLimits, odometry_held
+from omnideep.navigation.command import (
+    DEFAULT_LIMITS,
+    STOP,
+    Command,
+    RobotLimits,
+    odometry_held,
+    saturate,
+)
 from omnideep.navigation.perception import FreeSpaceMemory, Percept
 from omnideep.navigation.recovery import PathHistory, Retreat, RetreatConfig
 from omnideep.navigation.safety import SafetyConfig, SafetySupervisor
@@ -102,6 +112,10 @@ class ArbiterConfig:
             the way it came (:class:`omnideep.navigation.recovery.Retreat`) and restarts,
             this many times per behavior, before it fails (0: it fails at once).
         retreat_distance: how far back along its path the robot backs up, metres.
+        look_frames: when the start place disagrees with a behavior's start places, the
+            robot turns in place once around (its odometry's yaw), for at most this many
+            frames, and decides on the place averaged over the turn (0: reject at once).
+        look_turn_rate: the turn rate of that look around, rad/s.
     """
 
     place_window: int = 5
@@ -120,6 +134,8 @@ class ArbiterConfig:
     narrow_laser_inflate: float = 0.02
     recoveries: int = 1
     retreat_distance: float = 0.5
+    look_frames: int = 60
+    look_turn_rate: float = 0.8
 
     def __post_init__(self) -> None:
         check_fields(
@@ -138,6 +154,8 @@ class ArbiterConfig:
                 "narrow_laser_inflate": self.narrow_laser_inflate >= 0,
                 "recoveries": self.recoveries >= 0,
                 "retreat_distance": self.retreat_distance > 0,
+                "look_frames": self.look_frames >= 0,
+                "look_turn_rate": self.look_turn_rate > 0,
             },
         )
 
@@ -396,6 +414,9 @@ class Arbiter:
         self._frames = 0
         self._verify = 0
         self._start_place: str | None = None
+        self._look: list[np.ndarray] = []  # place probabilities seen while looking around
+        self._look_turned = 0.0  # radians turned in the look around
+        self._look_yaw: float | None = None
         self._fix = np.zeros(3)  # odometry correction: corrected = fix (+) raw
         self._last_corrected: np.ndarray | None = None
         self._memory = FreeSpaceMemory() if config.memory else None
@@ -446,6 +467,8 @@ class Arbiter:
         )
         self._stages = None
         self._stage = self._frames = self._verify = self._recoveries = 0
+        self._look.clear()
+        self._look_turned, self._look_yaw = 0.0, None
         self.avoidance.reset()
         self.progress.reset()
         self.retreat.cancel()
@@ -454,6 +477,21 @@ class Arbiter:
             if status != "succeeded" and self.config.abort_on_failure
             else self.index + 1
         )
+
+    def _look_around(self, percept: Percept) -> Command | None:
+        """Step 2's second look: the turn-in-place command while the robot has not yet turned
+        once around (or ``look_frames`` frames), collecting the place probabilities; None
+        once it has (or without place input, or with ``look_frames == 0``)."""
+        if self.config.look_frames == 0 or percept.place is None:
+            return None
+        yaw = float(np.asarray(percept.odometry)[2])
+        if self._look_yaw is not None:
+            self._look_turned += abs(math.remainder(yaw - self._look_yaw, 2 * math.pi))
+        self._look_yaw = yaw
+        self._look.append(np.asarray(percept.place, np.float64))
+        if self._look_turned >= 2 * math.pi or len(self._look) > self.config.look_frames:
+            return None
+        return saturate(0.0, self.config.look_turn_rate, self.limits)
 
     def _corrected(self, percept: Percept, spike: bool) -> Percept:
         raw = np.asarray(percept.odometry, np.float64)
@@ -529,6 +567,13 @@ class Arbiter:
         # Step 2: activation.
         if self._stages is None:
             self._start_place = self.place
+            if behavior.start is not None and (self._look or self._start_place not in behavior.start):
+                turn = self._look_around(percept)
+                if turn is not None:
+                    message = f"checking the start place ({self._start_place}): looking around"
+                    return self._report(percept, "verifying", message, turn)
+                if self._look:
+                    self._start_place = PLACE[int(np.argmax(np.mean(self._look, axis=0)))]
             if behavior.start is not None and self._start_place not in behavior.start:
                 where = self._start_place or "an unknown place (no place recognition)"
                 message = f"cannot start {behavior.name!r} in {where}: needs {' or '.join(behavior.start)}"

@@ -86,6 +86,9 @@ class AvoidanceConfig:
         narrow_half_width: the strip's half-width while a stage threads a narrow passage
             (a stage with ``narrow = True``: door passing in the doorway; a 0.9 m door
             leaves 0.17 m either side of the centre line), metres.
+        squeeze_heading: when no heading within ``max_drive_heading`` clears the wide strip
+            but one within this of the desired heading clears the narrow strip, the
+            manoeuvre checks the narrow strip (squeezes past), radians.
         heading_step: spacing of the candidate headings, radians.
         max_heading: candidate headings lie within this of straight ahead, radians.
         max_drive_heading: steering to a heading farther off than this turns in place, radians.
@@ -107,6 +110,7 @@ class AvoidanceConfig:
     taper: float = 0.5
     ignore_within: float = 0.22
     narrow_half_width: float = 0.28
+    squeeze_heading: float = math.radians(45.0)
     heading_step: float = math.radians(5.0)
     max_heading: float = math.radians(150.0)
     max_drive_heading: float = math.radians(60.0)
@@ -131,6 +135,7 @@ class AvoidanceConfig:
                 "near_half_width": 0 < self.near_half_width <= self.path_half_width,
                 "taper": self.taper > 0,
                 "ignore_within": 0 <= self.ignore_within < self.near_half_width,
+                "squeeze_heading": 0 <= self.squeeze_heading <= math.pi,
                 "heading_step": 0 < self.heading_step <= math.pi / 4,
                 "max_heading": 0 < self.max_heading <= math.pi,
                 "max_drive_heading": 0 < self.max_drive_heading <= math.pi / 2,
@@ -353,6 +358,7 @@ class ObstacleAvoidance:
         self._clear = 0
         self.obstacle: FrontalObstacle | None = None
         self.heading: float | None = None  # the clear heading steered to, robot frame
+        self.squeezing = False  # the manoeuvre checks the narrow strip (step 2a)
 
     @property
     def active(self) -> bool:
@@ -365,6 +371,7 @@ class ObstacleAvoidance:
         self._clear = 0
         self.obstacle = None
         self.heading = None
+        self.squeezing = False
 
     def step(
         self, free: np.ndarray, resolution: float, desired: float = 0.0, *, narrow: bool = False
@@ -379,20 +386,20 @@ class ObstacleAvoidance:
             narrow: check the narrow strip (``narrow_half_width``): threading a doorway.
         """
         c = self.config
-        half_width = c.narrow_half_width if narrow else c.path_half_width
-        near = min(c.near_half_width, half_width)
         f = np.asarray(free, np.float64)
         if f.ndim != 2:
             raise ValueError(f"free must be a (H_b, W_b) grid, got shape {f.shape}")
         desired = float(np.clip(desired, -c.max_heading, c.max_heading))
+        half_width = c.narrow_half_width if narrow or self.squeezing else c.path_half_width
+
         # Step 1: perceive: the clear run of the swept strip along every candidate heading.
-        def runs_along(headings: np.ndarray) -> np.ndarray:
+        def runs_along(headings: np.ndarray, width: float) -> np.ndarray:
             return clear_runs(
                 f,
                 resolution,
                 headings,
-                half_width=half_width,
-                near_half_width=near,
+                half_width=width,
+                near_half_width=min(c.near_half_width, width),
                 taper=c.taper,
                 ignore_within=c.ignore_within,
                 max_range=c.activation_distance,
@@ -401,11 +408,32 @@ class ObstacleAvoidance:
             )
 
         headings = _candidate_headings(c, desired)
-        runs = runs_along(headings)
+        runs = runs_along(headings, half_width)
+        drivable = np.abs(headings) <= c.max_drive_heading
+        if (
+            not self.active
+            and half_width > c.narrow_half_width
+            and runs[0] < c.activation_distance
+            and not (drivable & (runs >= c.activation_distance)).any()
+        ):
+            # Step 2a: squeeze: no heading the robot can drive along clears the wide strip (a
+            # box in a corridor can leave less than the wide strip's 0.84 m beside it). If
+            # the narrow strip passes near the desired heading, the whole manoeuvre checks
+            # the narrow strip, as threading a doorway does.
+            near_way = drivable & (np.abs(headings - desired) <= c.squeeze_heading)
+            narrow_runs = runs_along(headings, c.narrow_half_width)
+            if (near_way & (narrow_runs >= c.activation_distance)).any():
+                self.squeezing = True
+                half_width, runs = c.narrow_half_width, narrow_runs
         wanted = runs[0]  # headings[0] is the desired one
         if wanted >= c.activation_distance:
             self.obstacle = None
             if not self.active:
+                if self.squeezing:
+                    # The desired heading clears the narrow strip: squeeze along it.
+                    self.turn_sign = 1 if desired >= 0 else -1
+                    self.heading = desired
+                    return self._act(runs_along(np.zeros(1), half_width)[0])
                 return None
             # Clear: the active behavior drives again; the latch holds for release_frames.
             self._clear += 1
@@ -436,8 +464,11 @@ class ObstacleAvoidance:
         else:
             # Nothing clear on the latched side: turn in place towards it.
             self.heading = float(self.turn_sign * c.max_heading)
-        # Step 3: act: turn towards the clear heading; forward only as the run ahead allows.
-        ahead = float(runs_along(np.zeros(1))[0])
+        return self._act(float(runs_along(np.zeros(1), half_width)[0]))
+
+    def _act(self, ahead: float) -> Command:
+        """Step 3: turn towards the clear heading; forward only as the run ``ahead`` allows."""
+        c = self.config
         v = (
             0.0
             if ahead < c.stop_distance or abs(self.heading) > c.max_drive_heading

@@ -22,7 +22,8 @@ The traversal runs in phases (:class:`DoorTraversal`):
 4. **exit**: once the posts pass beside the robot (the door's aperture exceeds
    ``exit_aperture``), drop out of view, or the door EKF predicted by odometry puts the
    robot ``exit_past`` beyond the door line, on along the way through (heading hold on
-   odometry) until ``exit_distance`` is driven along it.
+   odometry) until ``exit_distance`` is driven along it, or (``exit_beyond``) until the
+   robot is that far beyond the door line.
 
 A door seen closed (:data:`omnideep.classes.DOOR_STATE` ``closed``) or lost for
 ``lost_frames`` frames before the exit ends the traversal with a failure. Once the EKF
@@ -84,6 +85,8 @@ class DoorPassingConfig:
             EKF has localised it, radians.
         exit_aperture: the door subtending more than this means the robot is in it, radians.
         exit_distance: distance driven straight on after the posts pass, metres.
+        exit_beyond: if given, the exit also ends once the robot is this far beyond the
+            door line (the door as recorded when the exit began), metres.
         exit_past: the traversal is also through once the door EKF (predicted by odometry
             while servoing) puts the robot this far beyond the door line, metres (the
             perception may keep reporting a door ahead from inside the doorway).
@@ -118,6 +121,7 @@ class DoorPassingConfig:
     servo_aperture: float = math.radians(50.0)
     exit_aperture: float = math.radians(150.0)
     exit_distance: float = 1.0
+    exit_beyond: float | None = None
     exit_past: float = 0.3
     lost_frames: int = 5
     hold_frames: int = 75
@@ -145,6 +149,7 @@ class DoorPassingConfig:
                 "servo_aperture": 0 < self.servo_aperture < self.exit_aperture,
                 "exit_aperture": 0 < self.exit_aperture < 2 * math.pi,
                 "exit_distance": self.exit_distance >= 0,
+                "exit_beyond": self.exit_beyond is None or self.exit_beyond > 0,
                 "exit_past": self.exit_past > 0,
                 "lost_frames": self.lost_frames >= 1,
                 "hold_frames": self.hold_frames >= 1,
@@ -323,6 +328,7 @@ class DoorTraversal:
         self._approach_frames = 0
         self._door_heading: float | None = None
         self._exit_yaw: float | None = None
+        self._exit_door: np.ndarray | None = None  # (x, y, yaw) odom: yaw points the way through
         self.held = False
 
     def _start(self, odometry: np.ndarray) -> None:
@@ -372,6 +378,12 @@ class DoorTraversal:
             along = np.array([math.cos(self._exit_yaw), math.sin(self._exit_yaw)])
             if float(np.dot(o[:2] - self._exit_from[:2], along)) >= c.exit_distance:
                 return StageOutput(Command(0.0, 0.0), done=True, message="through the door")
+            if c.exit_beyond is not None and self._beyond(o) >= c.exit_beyond:
+                return StageOutput(
+                    Command(0.0, 0.0),
+                    done=True,
+                    message=f"through the door, {c.exit_beyond:g} m beyond it",
+                )
             error = float(wrap_angle(self._exit_yaw - o[2]))
             if abs(error) > c.exit_heading:
                 return StageOutput(
@@ -542,14 +554,21 @@ class DoorTraversal:
         self.phase = "exit"
         self._exit_from = odometry.copy()
         self._exit_yaw = float(wrap_angle(odometry[2] + self._door_direction(odometry)))
-        if self.memory is None:
-            return
         if self.ekf.initialized:
             self.ekf.update(odometry, None)
             door = self.ekf.door_in_odom(odometry)
             assert door is not None and self.ekf.state is not None
-            self.memory.record(door, float(self.ekf.state[3]))
+            width = float(self.ekf.state[3])
         else:
             x, y, yaw = (float(a) for a in odometry)
             door = np.array([x - past * math.cos(yaw), y - past * math.sin(yaw), yaw])
-            self.memory.record(door, self.config.ekf.width_prior)
+            width = self.config.ekf.width_prior
+        self._exit_door = np.asarray(door, np.float64)
+        if self.memory is not None:
+            self.memory.record(door, width)
+
+    def _beyond(self, odometry: np.ndarray) -> float:
+        """How far beyond the recorded door line the robot is, metres."""
+        assert self._exit_door is not None
+        d = self._exit_door
+        return float(np.dot(odometry[:2] - d[:2], (math.cos(d[2]), math.sin(d[2]))))

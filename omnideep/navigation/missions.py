@@ -15,8 +15,8 @@ enter (the N-th) room [on S]       corridor, open_space corridor following until
                                                         on until the recogniser says room
 get out of the room                room, doorway        door passing back through the door the       corridor, open_space
                                                         robot came in by (else the most probable
-                                                        open door), on until it says corridor or
-                                                        open space
+                                                        open door), ending ``out_beyond`` metres
+                                                        beyond its door line
 traverse the doorway               anywhere             door passing (the door ahead, else the most  not doorway
                                                         probable open one)
 =================================  ===================  ===========================================  ===================
@@ -163,6 +163,10 @@ class NavigationConfig:
         open_space_frames: "until the end" of a corridor also holds once the place
             recogniser reports open space for this many frames in a row (the corridor opened
             into a hall).
+        out_beyond: "get out of the room" stops this far beyond the door line, metres:
+            outside the doorway (0.6 m around a door opening), also of a door facing it
+            across a corridor 1.35 m wide or wider. Carried on until the recogniser said
+            corridor, a robot leaving a room crossed the corridor into the doorway opposite.
     """
 
     limits: RobotLimits = field(default_factory=RobotLimits)
@@ -178,6 +182,7 @@ class NavigationConfig:
     open_space_frames: int = 5
     advance_frames: int = 3
     advance_distance: float = 1.5
+    out_beyond: float = 0.75
 
     def __post_init__(self) -> None:
         check_fields(
@@ -190,6 +195,7 @@ class NavigationConfig:
                 "open_space_frames": self.open_space_frames >= 1,
                 "advance_frames": self.advance_frames >= 1,
                 "advance_distance": self.advance_distance >= 0,
+                "out_beyond": self.out_beyond > 0,
             },
         )
 
@@ -379,8 +385,13 @@ def build_behavior(
             name,
             ("room", "doorway"),
             lambda: [
-                DoorTraversal(None, c.door, c.limits, memory=memory, back=True),
-                advance(("corridor", "open_space")),
+                DoorTraversal(
+                    None,
+                    dataclasses.replace(c.door, exit_beyond=c.out_beyond),
+                    c.limits,
+                    memory=memory,
+                    back=True,
+                ),
             ],
             ("corridor", "open_space"),
         )

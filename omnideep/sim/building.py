@@ -62,8 +62,11 @@ FLOOR, VERTICAL, CLUTTER, CEILING = (
 DOORWAY = PLACE.index("doorway")
 CLOSED, AJAR, OPEN = (DOOR_STATE.index(n) for n in ("closed", "ajar", "open"))
 
-#: Radius of the disc (metres) that must pass between clutter: the Pioneer's 0.26 m plus margin.
-ROBOT_CLEARANCE = 0.30
+#: Radius of the disc (metres) that must pass between clutter: 0.8 m clear passages, the
+#: clear width accessibility rules ask of a route, and what the Pioneer's 0.52 m needs with
+#: the margin its obstacle avoidance keeps (0.30 m until generator 0.4: 0.6 m gaps beside a
+#: box in a corridor, which the robot could not pass and circled in front of).
+ROBOT_CLEARANCE = 0.40
 #: Cells within this distance (metres) of a door opening are labelled ``doorway``.
 DOORWAY_RADIUS = 0.6
 

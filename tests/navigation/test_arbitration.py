@@ -57,12 +57,52 @@ def run(arbiter, frames):
 def test_behavior_rejected_in_the_wrong_place():
     stage = Scripted()
     b = TripletBehavior("enter the room", ("corridor",), lambda: [stage], ("room",))
-    arbiter = Arbiter([b])
+    arbiter = Arbiter([b], ArbiterConfig(look_frames=0))
     command, report = arbiter.step(frame(0.0, place="room"))
     assert report.status == "rejected" and command == Command(0.0, 0.0)
     assert "needs corridor" in report.message and "room" in report.message
     assert arbiter.results[0].status == "rejected" and arbiter.finished
     assert stage.seen == []
+
+
+def turning(t: float, yaw: float, place: str) -> Percept:
+    return frame(t, place=place, odom=(0.0, 0.0, yaw))
+
+
+def test_a_disagreeing_start_place_is_checked_again_turning_once_around():
+    # The first frames say room; turned, the model says corridor: the behavior starts once the
+    # robot has turned once around, and the turn is in place.
+    stage = Scripted(frames=100)
+    b = TripletBehavior("follow", ("corridor",), lambda: [stage], None)
+    arbiter = Arbiter([b], ArbiterConfig(look_turn_rate=0.8))
+    yaw, reports = 0.0, []
+    for k in range(60):
+        place = "room" if k < 3 else "corridor"
+        command, report = arbiter.step(turning(0.2 * k, yaw, place))
+        reports.append(report)
+        yaw += command.w * 0.2
+        if report.status != "verifying":
+            break
+    looks = [r for r in reports if r.status == "verifying"]
+    assert looks and all("checking the start place" in r.message for r in looks)
+    assert all(r.command.v == 0.0 and r.command.w > 0 for r in looks)
+    assert yaw == pytest.approx(2 * np.pi, abs=0.2)  # once around, no more
+    assert reports[-1].status == "running" and stage.seen
+    # The same place all the way round: rejected after the turn, with the place it saw.
+    arbiter = Arbiter([b], ArbiterConfig(look_turn_rate=0.8))
+    yaw, statuses = 0.0, []
+    for k in range(60):
+        command, report = arbiter.step(turning(0.2 * k, yaw, "room"))
+        statuses.append(report.status)
+        yaw += command.w * 0.2
+        if arbiter.finished:
+            break
+    assert statuses[-1] == "rejected" and statuses.count("verifying") >= 35
+    assert arbiter.results[0].status == "rejected" and arbiter.results[0].start_place == "room"
+    # At most look_frames frames, even if the odometry shows no turn (the robot is held).
+    arbiter = Arbiter([b], ArbiterConfig(look_frames=10))
+    statuses = [arbiter.step(turning(0.2 * k, 0.0, "room"))[1].status for k in range(12)]
+    assert statuses[:10] == ["verifying"] * 10 and statuses[10] == "rejected"
 
 
 def test_end_place_is_verified():

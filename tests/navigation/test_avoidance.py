@@ -164,3 +164,34 @@ def test_laser_hits_become_obstacles_with_the_scanner_offset():
     assert np.isnan(unknown).sum() == SIZE[0] * SIZE[1] - 1  # a hit is known even in the blind disc
     with pytest.raises(ValueError, match="same shape"):
         with_laser_obstacles(free, RES, np.ones(2), az)
+
+
+def corridor_with_box(gap_right: float, gap_left: float, ahead: float = 0.8) -> np.ndarray:
+    """A 1.7 m corridor along x with a 0.5 m box ``ahead`` metres on, leaving ``gap_right``
+    and ``gap_left`` metres of floor beside it (robot on the centre line)."""
+    x, y = birdseye_xy(SIZE, RES)
+    half = 0.85
+    box_right = -half + gap_right  # the box spans y in [box_right, half - gap_left]
+    box_left = half - gap_left
+    free = np.where(np.abs(y) > half, 0.0, 1.0).astype(np.float32)
+    free[(x >= ahead) & (x <= ahead + 0.4) & (y >= box_right) & (y <= box_left)] = 0.0
+    return free
+
+
+def test_a_gap_only_the_narrow_strip_passes_is_squeezed_through():
+    # 0.65 m beside the box: the wide strip (0.84 m) sees no way on, the narrow one (0.56 m) does.
+    free = corridor_with_box(gap_right=0.65, gap_left=0.45)
+    a = ObstacleAvoidance()
+    command = a.step(free, RES)
+    assert command is not None and a.squeezing
+    assert command.w < 0 and abs(a.heading) <= AvoidanceConfig().squeeze_heading  # to the gap
+    # Without the squeeze the robot turns away towards the way back (beyond the drivable headings).
+    b = ObstacleAvoidance(AvoidanceConfig(squeeze_heading=0.0))
+    b.step(free, RES)
+    assert not b.squeezing and abs(b.heading) > AvoidanceConfig().max_drive_heading
+    # A gap the wide strip passes is not squeezed; the latch ends the squeeze with the manoeuvre.
+    wide = ObstacleAvoidance(AvoidanceConfig(release_frames=1))
+    wide.step(corridor_with_box(gap_right=0.95, gap_left=0.2), RES)
+    assert wide.active and not wide.squeezing
+    a.reset()
+    assert not a.squeezing

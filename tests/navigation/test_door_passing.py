@@ -126,15 +126,17 @@ def test_closed_door_fails():
     assert out.done and out.failed and "closed" in out.message
 
 
-def test_traversal_ends_past_the_door_even_if_a_door_stays_in_view():
+@pytest.mark.parametrize("beyond", [None, 0.75])
+def test_traversal_ends_past_the_door_even_if_a_door_stays_in_view(beyond):
     """Out of a room, the door across the corridor stays ahead of the robot: the traversal
     ends once odometry puts the robot past the door it servoed through (its range from the
-    aperture and the width prior), not in the next room."""
+    aperture and the width prior), not in the next room; with ``exit_beyond``, that far
+    beyond the door line."""
     az = panorama_azimuths(256)
     aperture = math.radians(60.0)  # > servo_aperture: servoed head-on, without the EKF
     prob = np.where(np.abs(az) < aperture / 2, 1.0, 0.0)
     state = np.where(prob > 0, DOOR_STATE.index("open"), -1)
-    stage = DoorTraversal(bearing=None)
+    stage = DoorTraversal(bearing=None, config=DoorPassingConfig(exit_beyond=beyond))
     stage.reset()
     c = stage.config
     door_range = c.ekf.width_prior / 2 / math.tan(aperture / 2)
@@ -156,7 +158,11 @@ def test_traversal_ends_past_the_door_even_if_a_door_stays_in_view():
         x += out.command.v * 0.2
     assert out is not None and out.done and not out.failed
     assert travelled_at_exit == pytest.approx(door_range + c.exit_past, abs=0.06)
-    assert x == pytest.approx(door_range + c.exit_past + c.exit_distance, abs=0.1)
+    if beyond is None:
+        assert x == pytest.approx(door_range + c.exit_past + c.exit_distance, abs=0.1)
+    else:
+        assert x == pytest.approx(door_range + beyond, abs=0.1)
+        assert "beyond" in out.message
 
 
 def _drive_traversal(world, stage, start, frames=300, blind_door_within=0.0, seed=0):

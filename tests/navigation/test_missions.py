@@ -43,7 +43,9 @@ def test_triplets_of_the_high_level_behaviors():
         "door traversing",
         advance,
     ]
-    assert [s.name for s in t["get_out_of_room"].stages()] == ["door traversing", advance]
+    (out,) = t["get_out_of_room"].stages()
+    assert out.name == "door traversing" and out.back
+    assert out.config.exit_beyond == NavigationConfig().out_beyond
     until_door = build_behavior(MissionStep("follow_corridor", Until("door", 1, "left")))
     assert until_door.stages()[0].stop.description == "until door 1 on the left"
 
@@ -158,11 +160,15 @@ def test_enter_then_get_out_then_follow_to_the_end(floor):
 
 def test_corridor_behavior_rejected_in_a_room(floor):
     arbiter = navigator("follow the corridor until the end")
-    pose, _, reports = drive(floor, arbiter, np.array([3.0, 5.0, 0.0]), frames=3)
+    start = np.array([3.0, 5.0, 0.0])
+    pose, _, reports = drive(floor, arbiter, start, frames=60)
     assert (
         arbiter.results[0].status == "rejected" and "needs corridor" in arbiter.results[0].message
     )
-    assert reports[0].command.v == 0.0
+    # It looked around once, on the spot, before rejecting.
+    assert all(r.command.v == 0.0 for r in reports)
+    assert any(r.status == "verifying" for r in reports)
+    assert np.allclose(pose[:2], start[:2], atol=1e-6)
 
 
 def test_corridor_ends_before_the_commanded_door(floor):
