@@ -23,8 +23,9 @@ The :class:`Arbiter` runs a mission (a list of them) one frame at a time:
    a stage stuck on the spot first backs the robot up along the way it came
    (:mod:`omnideep.navigation.recovery`, ``recoveries`` times per behavior) and starts again;
 4. **end check**: after the last stage the robot stands still for ``verify_frames`` frames
-   and the place recogniser's answer is compared with the commanded end places: the
-   behavior *succeeded* or *failed* (also on a stage failure or after ``max_frames``).
+   and the place recogniser's answer is compared with the commanded end places (a
+   disagreeing answer gets the same second look as at activation): the behavior
+   *succeeded* or *failed* (also on a stage failure or after ``max_frames``).
 
 Each frame returns the command and a :class:`Report`; finished behaviors are listed in
 :attr:`Arbiter.results`.
@@ -460,15 +461,20 @@ class Arbiter:
             percept.time, self.index, name, stage, status, message, self.place, command
         )
 
-    def _end(self, status: Literal["succeeded", "failed", "rejected"], message: str) -> None:
+    def _end(
+        self,
+        status: Literal["succeeded", "failed", "rejected"],
+        message: str,
+        end_place: str | None = None,
+    ) -> None:
         b = self.mission[self.index]
+        end = self.place if end_place is None else end_place
         self.results.append(
-            BehaviorResult(b.name, status, message, self._start_place, self.place, self._frames)
+            BehaviorResult(b.name, status, message, self._start_place, end, self._frames)
         )
         self._stages = None
         self._stage = self._frames = self._verify = self._recoveries = 0
-        self._look.clear()
-        self._look_turned, self._look_yaw = 0.0, None
+        self._end_look()
         self.avoidance.reset()
         self.progress.reset()
         self.retreat.cancel()
@@ -477,6 +483,10 @@ class Arbiter:
             if status != "succeeded" and self.config.abort_on_failure
             else self.index + 1
         )
+
+    def _end_look(self) -> None:
+        self._look.clear()
+        self._look_turned, self._look_yaw = 0.0, None
 
     def _look_around(self, percept: Percept) -> Command | None:
         """Step 2's second look: the turn-in-place command while the robot has not yet turned
@@ -582,6 +592,7 @@ class Arbiter:
             self._stages = list(behavior.stages())
             for s in self._stages:
                 s.reset()
+            self._end_look()
         self._frames += 1
         if self._frames > self.config.max_frames:
             message = f"{behavior.name!r} timed out after {self.config.max_frames} frames"
@@ -593,12 +604,20 @@ class Arbiter:
             if self._verify < self.config.verify_frames:
                 return self._report(percept, "verifying", "checking the end place", STOP)
             end = self.place
+            if behavior.end is not None and (self._look or end not in behavior.end):
+                # The same second look as at activation.
+                turn = self._look_around(percept)
+                if turn is not None:
+                    message = f"checking the end place ({end}): looking around"
+                    return self._report(percept, "verifying", message, turn)
+                if self._look:
+                    end = PLACE[int(np.argmax(np.mean(self._look, axis=0)))]
             if behavior.end is None or end in behavior.end:
                 message = f"{behavior.name!r} ended in {end}"
-                self._end("succeeded", message)
+                self._end("succeeded", message, end)
                 return self._report(percept, "succeeded", message, STOP)
             message = f"{behavior.name!r} ended in {end or 'an unknown place'}, commanded {' or '.join(behavior.end)}"
-            self._end("failed", message)
+            self._end("failed", message, end)
             return self._report(percept, "failed", message, STOP)
         # Step 3: the stage, with obstacle avoidance above it (unless the behavior loops).
         stage = self._stages[self._stage]

@@ -164,9 +164,10 @@ class NavigationConfig:
             recogniser reports open space for this many frames in a row (the corridor opened
             into a hall).
         out_beyond: "get out of the room" stops this far beyond the door line, metres:
-            outside the doorway (0.6 m around a door opening), also of a door facing it
-            across a corridor 1.35 m wide or wider. Carried on until the recogniser said
-            corridor, a robot leaving a room crossed the corridor into the doorway opposite.
+            outside the doorway (0.6 m around a door opening) with the door EKF's error
+            (~0.15 m), and outside the doorway of a door facing it across a corridor 1.6 m
+            wide (the generator's narrowest). Carried on until the recogniser said corridor,
+            a robot leaving a room crossed the corridor into the doorway opposite.
     """
 
     limits: RobotLimits = field(default_factory=RobotLimits)
@@ -182,7 +183,7 @@ class NavigationConfig:
     open_space_frames: int = 5
     advance_frames: int = 3
     advance_distance: float = 1.5
-    out_beyond: float = 0.75
+    out_beyond: float = 0.9
 
     def __post_init__(self) -> None:
         check_fields(

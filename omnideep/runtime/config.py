@@ -44,6 +44,8 @@ class RunConfig:
         free_threshold: decision threshold on the ONNX model's ``P(floor)``: a pixel is
             floor for the behaviors and the maps when ``P(floor) >= free_threshold``
             (:class:`omnideep.runtime.perception.OnnxPerception`).
+        mirror_average: the ONNX model also sees the mirrored image, and its free-space and
+            place answers are averaged with it (``OnnxPerception.mirror_average``).
         mission: the mission sentence.
         rate_hz: frame rate of the loop (the simulated robot's clock), Hz.
         max_steps: mission frames at most.
@@ -86,6 +88,7 @@ class RunConfig:
     threads: int = 1
     range_regression: str | None = None
     free_threshold: float = 0.5
+    mirror_average: bool = False
     mission: str = DEFAULT_MISSION
     rate_hz: float = 5.0
     max_steps: int = 1500

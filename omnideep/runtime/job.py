@@ -53,6 +53,7 @@ def build_perception(config: RunConfig, building: Any) -> Any:
     return OnnxPerception(
         runtime, rig.camera, rig.camera_height, size=config.birdseye_size, resolution=config.birdseye_resolution,
         range_regression=regression, free_threshold=config.free_threshold,
+        mirror_average=config.mirror_average,
     )
 
 

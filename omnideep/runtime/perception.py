@@ -65,6 +65,9 @@ class OnnxPerception:
         free_threshold: decision threshold of the free-space head: a pixel with
             ``P(floor) >= free_threshold`` comes out as ``>= 0.5`` in the percept (the
             behaviors' and the inverse sensor model's threshold).
+        mirror_average: also run the network on the left-right mirrored image and average
+            the free-space and place logits with the mirrored-back answer (test-time
+            augmentation; twice the network time).
     """
 
     def __init__(
@@ -77,10 +80,12 @@ class OnnxPerception:
         resolution: float = 0.05,
         range_regression: Any = None,
         free_threshold: float = 0.5,
+        mirror_average: bool = False,
     ) -> None:
         if not 0.0 < free_threshold < 1.0:
             raise ValueError(f"free_threshold must lie in (0, 1), got {free_threshold}")
         self.model = model
+        self.mirror_average = bool(mirror_average)
         self._floor_bias = np.float32(math.log(free_threshold / (1.0 - free_threshold)))
         self.resolution = float(resolution)
         if range_regression is None:
@@ -100,8 +105,18 @@ class OnnxPerception:
         self.last: dict[str, np.ndarray] = {}
 
     def outputs(self, frame: Frame) -> dict[str, np.ndarray]:
-        """The network's per-frame outputs, batch axis dropped."""
-        return _unbatch(self.model(np.asarray(frame.omni_rgb)))
+        """The network's per-frame outputs, batch axis dropped (with ``mirror_average``,
+        the free-space and place logits averaged with the mirrored image's)."""
+        rgb = np.asarray(frame.omni_rgb)
+        out = _unbatch(self.model(rgb))
+        if self.mirror_average:
+            mirrored = _unbatch(self.model(np.ascontiguousarray(rgb[:, ::-1])))
+            if "freespace" in out:
+                back = np.asarray(mirrored["freespace"])[..., ::-1]
+                out["freespace"] = 0.5 * (np.asarray(out["freespace"]) + back)
+            if "place" in out:
+                out["place"] = 0.5 * (np.asarray(out["place"]) + np.asarray(mirrored["place"]))
+        return out
 
     def floor_probability(self, outputs: Mapping[str, np.ndarray]) -> np.ndarray:
         """``(H, W)`` float32 ``P(floor)`` per omni pixel from :meth:`outputs`' ``freespace``

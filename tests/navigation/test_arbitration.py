@@ -105,10 +105,28 @@ def test_a_disagreeing_start_place_is_checked_again_turning_once_around():
     assert statuses[:10] == ["verifying"] * 10 and statuses[10] == "rejected"
 
 
+def test_a_disagreeing_end_place_is_checked_again_turning_once_around():
+    b = TripletBehavior("enter", ("corridor",), lambda: [Scripted(2)], ("room",))
+    arbiter = Arbiter([b], ArbiterConfig(verify_frames=1, look_turn_rate=0.8))
+    yaw, reports = 0.0, []
+    for k in range(80):
+        # corridor at the start and at the first glance from the end; room once turned
+        look = any(r.status == "verifying" and "end place (corridor)" in r.message for r in reports)
+        place = "room" if look and len(reports) > 6 else "corridor"
+        command, report = arbiter.step(turning(0.2 * k, yaw, place))
+        reports.append(report)
+        yaw += command.w * 0.2
+        if arbiter.finished:
+            break
+    looks = [r for r in reports if "checking the end place" in r.message and "looking around" in r.message]
+    assert len(looks) >= 35 and all(r.command.v == 0.0 and r.command.w > 0 for r in looks)
+    assert arbiter.results[0].status == "succeeded" and arbiter.results[0].end_place == "room"
+
+
 def test_end_place_is_verified():
     ok = TripletBehavior("follow", ("corridor",), lambda: [Scripted(2)], ("corridor",))
     wrong = TripletBehavior("enter", ("corridor",), lambda: [Scripted(2)], ("room",))
-    arbiter = Arbiter([ok, wrong], ArbiterConfig(verify_frames=2))
+    arbiter = Arbiter([ok, wrong], ArbiterConfig(verify_frames=2, look_frames=0))
     reports = [arbiter.step(frame(0.2 * k)) for k in range(12)]
     statuses = [r.status for _, r in reports]
     assert "verifying" in statuses
