@@ -24,7 +24,11 @@ Clipping the free space to a disc centred on the robot keeps a straight corridor
 on the perpendicular from the robot to the centre line, whatever the heading. The
 :class:`CorridorFollowing` stage remembers the direction of travel in the odom frame and
 picks the axis's sign closest to it, so an avoidance turn past 90 degrees does not reverse
-it.
+it. With a :class:`CorridorMemory` the direction outlives the stage: the next corridor
+following of the mission (after a room visit) goes on the way the robot was travelling,
+and first turns in place towards it when the free space's axis points elsewhere (a robot
+leaving a room faces across the corridor, where an open door opposite stretches the free
+space through it; tuning building 20009 drove into that room).
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ __all__ = [
     "FreeSpaceEllipse",
     "free_space_ellipse",
     "corridor_control",
+    "CorridorMemory",
     "CorridorFollowing",
 ]
 
@@ -208,6 +213,14 @@ def corridor_control(
     return saturate(config.v0, config.k_alpha * alpha + config.k_beta * beta, limits), e
 
 
+class CorridorMemory:
+    """The direction of travel along a corridor (odom yaw, radians), kept across the
+    behaviors of a mission; None until a corridor following has run."""
+
+    def __init__(self) -> None:
+        self.direction: float | None = None
+
+
 class CorridorFollowing:
     """Corridor centering as a stage, optionally until a stop condition holds.
 
@@ -220,6 +233,11 @@ class CorridorFollowing:
         end_distance: the stage fails ("the corridor ended") when the free run along the
             corridor's axis (:func:`omnideep.navigation.stops.free_run_ahead` in the ellipse's
             direction, whatever the robot's heading) is shorter than this, metres; None: never.
+        memory: the mission's :class:`CorridorMemory`: the stage starts with its direction of
+            travel and keeps it up to date (None: each stage picks its own).
+        turn_tolerance: when the robot heads farther than ``align_tolerance`` and the free
+            space's axis farther than this from the direction of travel, the robot turns in
+            place towards the direction first, radians.
     """
 
     name = "corridor following"
@@ -231,8 +249,12 @@ class CorridorFollowing:
         limits: RobotLimits = DEFAULT_LIMITS,
         align_tolerance: float = math.radians(25.0),
         end_distance: float | None = None,
+        memory: CorridorMemory | None = None,
+        turn_tolerance: float = math.radians(45.0),
     ) -> None:
         self.stop = stop
+        self.memory = memory
+        self.turn_tolerance = turn_tolerance
         self.end_distance = end_distance
         self.align_tolerance = align_tolerance
         self.config = config
@@ -248,7 +270,7 @@ class CorridorFollowing:
         if self.stop is not None:
             self.stop.reset()
         self.ellipse = None
-        self._direction = None
+        self._direction = None if self.memory is None else self.memory.direction
         self._axis = None
         self._axis_streak = 0
         self._aligned = False
@@ -291,8 +313,22 @@ class CorridorFollowing:
                 message="corridor following: too little free space",
             )
         command, self.ellipse = out
+        if (
+            reference is not None
+            and abs(reference) > self.align_tolerance
+            and abs(math.remainder(self.ellipse.orientation - reference, 2 * math.pi))
+            > self.turn_tolerance
+        ):
+            # Facing away from the way on, and the free space's axis is not it either:
+            # turn towards the direction of travel first.
+            return StageOutput(
+                saturate(0.0, self.config.k_beta * reference, self.limits),
+                message="turning to the corridor's direction",
+            )
         # Keep the direction of travel (an avoidance turn past 90 deg must not reverse it).
         self._direction = yaw + self.ellipse.orientation
+        if self.memory is not None:
+            self.memory.direction = self._direction
         self._aligned = self._aligned or abs(self.ellipse.orientation) < self.align_tolerance
         if self._axis is None:
             # The corridor's axis, fixed in the odom frame once the robot has been well aligned

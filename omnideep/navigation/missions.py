@@ -42,7 +42,7 @@ from omnideep.navigation.arbitration import Arbiter, ArbiterConfig, TripletBehav
 from omnideep.navigation.avoidance import AvoidanceConfig
 from omnideep.navigation.behavior import Stage, StageOutput
 from omnideep.navigation.command import Command, RobotLimits, saturate
-from omnideep.navigation.corridor import CorridorConfig, CorridorFollowing
+from omnideep.navigation.corridor import CorridorConfig, CorridorFollowing, CorridorMemory
 from omnideep.navigation.door_passing import DoorMemory, DoorPassingConfig, DoorTraversal
 from omnideep.navigation.perception import Percept
 from omnideep.navigation.safety import SafetyConfig
@@ -316,6 +316,7 @@ def build_behavior(
     step: MissionStep,
     config: NavigationConfig = NavigationConfig(),
     memory: DoorMemory | None = None,
+    corridor_memory: CorridorMemory | None = None,
 ) -> TripletBehavior:
     """The triplet behavior of one mission step (see the module's table).
 
@@ -324,6 +325,8 @@ def build_behavior(
         config: parameters.
         memory: the door memory the mission's behaviors share: door passing records the door
             it went through, and "get out of the room" goes back through it.
+        corridor_memory: the direction of travel along the corridor the mission's corridor
+            following shares (after a room visit it goes on the way it went).
     """
     c = config
     name = step.text or step.describe()
@@ -352,6 +355,7 @@ def build_behavior(
                     c.corridor,
                     c.limits,
                     end_distance=None if wall else c.end_distance,
+                    memory=corridor_memory,
                 )
             ],
             ("corridor", "open_space") if wall else ("corridor", "doorway"),
@@ -372,7 +376,13 @@ def build_behavior(
             if step.ordinal is not None:
                 until = UntilDoor(step.side, step.ordinal)
                 out.append(
-                    CorridorFollowing(until, c.corridor, c.limits, end_distance=c.end_distance)
+                    CorridorFollowing(
+                        until,
+                        c.corridor,
+                        c.limits,
+                        end_distance=c.end_distance,
+                        memory=corridor_memory,
+                    )
                 )
                 out.append(_DoorAfter(until, c.door, c.limits, memory))
             else:
@@ -436,9 +446,10 @@ class _DoorAfter(DoorTraversal):
 def build_mission(
     steps: Sequence[MissionStep], config: NavigationConfig = NavigationConfig()
 ) -> list[TripletBehavior]:
-    """The triplet behaviors of a mission (sharing one :class:`DoorMemory`)."""
-    memory = DoorMemory()
-    return [build_behavior(s, config, memory) for s in steps]
+    """The triplet behaviors of a mission (sharing one :class:`DoorMemory` and one
+    :class:`CorridorMemory`)."""
+    memory, corridor_memory = DoorMemory(), CorridorMemory()
+    return [build_behavior(s, config, memory, corridor_memory) for s in steps]
 
 
 def navigator(

@@ -78,3 +78,35 @@ def test_free_threshold_moves_the_floor_decision_to_that_probability():
     assert np.all(strict[seen] < 0.5)
     with pytest.raises(ValueError, match="free_threshold"):
         OnnxPerception(model, cam, h, free_threshold=1.0)
+
+
+def test_mirror_average_averages_with_the_mirrored_images_answer_mirrored_back():
+    rig = RigConfig()
+    cam, h = rig.camera, rig.camera_height
+    # A fake network that answers "floor" on the image's left half only, whatever it sees,
+    # and a place that depends on the image: averaged with its mirrored answer mirrored
+    # back, every column gets P(floor) = 0.5 and the place logits the mean of the two.
+    left = np.zeros((cam.height, cam.width), np.float32)
+    left[:, : cam.width // 2] = 4.0
+    seen = []
+
+    def model(rgb):
+        seen.append(rgb[0, 0, 0])
+        return {
+            "freespace": np.stack([np.zeros_like(left), left])[None],
+            "place": np.array([[float(rgb[0, 0, 0]), 0.0, 0.0, 0.0]], np.float32),
+        }
+
+    frame = _frame(cam)
+    frame.omni_rgb = frame.omni_rgb.copy()
+    frame.omni_rgb[0, 0] = 8  # the mirrored image has 0 there
+    single = OnnxPerception(model, cam, h)
+    out = single.outputs(frame)
+    assert out["place"][0] == 8.0 and len(seen) == 1
+    p = single.floor_probability(out)
+    assert p[:, 0].min() > 0.9 and p[:, -1].max() < 0.6
+    mirrored = OnnxPerception(model, cam, h, mirror_average=True)
+    out = mirrored.outputs(frame)
+    assert len(seen) == 3 and seen[-1] == 0  # the second call saw the mirrored image
+    np.testing.assert_allclose(mirrored.floor_probability(out), 1.0 / (1.0 + np.exp(-2.0)), rtol=1e-6)
+    assert out["place"][0] == pytest.approx(4.0)
