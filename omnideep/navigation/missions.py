@@ -15,8 +15,8 @@ enter (the N-th) room [on S]       corridor, open_space corridor following until
                                                         on until the recogniser says room
 get out of the room                room, doorway        door passing back through the door the       corridor, open_space
                                                         robot came in by (else the most probable
-                                                        open door), on until it says corridor or
-                                                        open space
+                                                        open door), ending ``out_beyond`` metres
+                                                        beyond its door line
 traverse the doorway               anywhere             door passing (the door ahead, else the most  not doorway
                                                         probable open one)
 =================================  ===================  ===========================================  ===================
@@ -42,7 +42,7 @@ from omnideep.navigation.arbitration import Arbiter, ArbiterConfig, TripletBehav
 from omnideep.navigation.avoidance import AvoidanceConfig
 from omnideep.navigation.behavior import Stage, StageOutput
 from omnideep.navigation.command import Command, RobotLimits, saturate
-from omnideep.navigation.corridor import CorridorConfig, CorridorFollowing
+from omnideep.navigation.corridor import CorridorConfig, CorridorFollowing, CorridorMemory
 from omnideep.navigation.door_passing import DoorMemory, DoorPassingConfig, DoorTraversal
 from omnideep.navigation.perception import Percept
 from omnideep.navigation.safety import SafetyConfig
@@ -163,6 +163,11 @@ class NavigationConfig:
         open_space_frames: "until the end" of a corridor also holds once the place
             recogniser reports open space for this many frames in a row (the corridor opened
             into a hall).
+        out_beyond: "get out of the room" stops this far beyond the door line, metres:
+            outside the doorway (0.6 m around a door opening) with the door EKF's error
+            (~0.15 m), and outside the doorway of a door facing it across a corridor 1.6 m
+            wide (the generator's narrowest). Carried on until the recogniser said corridor,
+            a robot leaving a room crossed the corridor into the doorway opposite.
     """
 
     limits: RobotLimits = field(default_factory=RobotLimits)
@@ -178,6 +183,7 @@ class NavigationConfig:
     open_space_frames: int = 5
     advance_frames: int = 3
     advance_distance: float = 1.5
+    out_beyond: float = 0.9
 
     def __post_init__(self) -> None:
         check_fields(
@@ -190,6 +196,7 @@ class NavigationConfig:
                 "open_space_frames": self.open_space_frames >= 1,
                 "advance_frames": self.advance_frames >= 1,
                 "advance_distance": self.advance_distance >= 0,
+                "out_beyond": self.out_beyond > 0,
             },
         )
 
@@ -309,6 +316,7 @@ def build_behavior(
     step: MissionStep,
     config: NavigationConfig = NavigationConfig(),
     memory: DoorMemory | None = None,
+    corridor_memory: CorridorMemory | None = None,
 ) -> TripletBehavior:
     """The triplet behavior of one mission step (see the module's table).
 
@@ -317,6 +325,8 @@ def build_behavior(
         config: parameters.
         memory: the door memory the mission's behaviors share: door passing records the door
             it went through, and "get out of the room" goes back through it.
+        corridor_memory: the direction of travel along the corridor the mission's corridor
+            following shares (after a room visit it goes on the way it went).
     """
     c = config
     name = step.text or step.describe()
@@ -345,6 +355,7 @@ def build_behavior(
                     c.corridor,
                     c.limits,
                     end_distance=None if wall else c.end_distance,
+                    memory=corridor_memory,
                 )
             ],
             ("corridor", "open_space") if wall else ("corridor", "doorway"),
@@ -365,7 +376,13 @@ def build_behavior(
             if step.ordinal is not None:
                 until = UntilDoor(step.side, step.ordinal)
                 out.append(
-                    CorridorFollowing(until, c.corridor, c.limits, end_distance=c.end_distance)
+                    CorridorFollowing(
+                        until,
+                        c.corridor,
+                        c.limits,
+                        end_distance=c.end_distance,
+                        memory=corridor_memory,
+                    )
                 )
                 out.append(_DoorAfter(until, c.door, c.limits, memory))
             else:
@@ -379,8 +396,13 @@ def build_behavior(
             name,
             ("room", "doorway"),
             lambda: [
-                DoorTraversal(None, c.door, c.limits, memory=memory, back=True),
-                advance(("corridor", "open_space")),
+                DoorTraversal(
+                    None,
+                    dataclasses.replace(c.door, exit_beyond=c.out_beyond),
+                    c.limits,
+                    memory=memory,
+                    back=True,
+                ),
             ],
             ("corridor", "open_space"),
         )
@@ -424,9 +446,10 @@ class _DoorAfter(DoorTraversal):
 def build_mission(
     steps: Sequence[MissionStep], config: NavigationConfig = NavigationConfig()
 ) -> list[TripletBehavior]:
-    """The triplet behaviors of a mission (sharing one :class:`DoorMemory`)."""
-    memory = DoorMemory()
-    return [build_behavior(s, config, memory) for s in steps]
+    """The triplet behaviors of a mission (sharing one :class:`DoorMemory` and one
+    :class:`CorridorMemory`)."""
+    memory, corridor_memory = DoorMemory(), CorridorMemory()
+    return [build_behavior(s, config, memory, corridor_memory) for s in steps]
 
 
 def navigator(
