@@ -5,6 +5,7 @@
 seed: 4242
 style: office
 perception: onnx          # the shipped model, omnideep/assets/perception-small.onnx (MODEL_CARD.md)
+mirror_average: true      # the model also sees the mirrored image (docs/runtime.md)
 mission: >-
   follow the corridor and enter the first room on the left, then get out of the room,
   then follow the corridor until the end

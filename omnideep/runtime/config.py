@@ -88,7 +88,7 @@ class RunConfig:
     threads: int = 1
     range_regression: str | None = None
     free_threshold: float = 0.5
-    mirror_average: bool = False
+    mirror_average: bool = True
     mission: str = DEFAULT_MISSION
     rate_hz: float = 5.0
     max_steps: int = 1500
