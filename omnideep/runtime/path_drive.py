@@ -5,8 +5,14 @@ that wanders off the mapped corridor and room has nothing to match its view agai
 thesis localises on a recorded sequence through a mapped hallway (figure 8.10, 220 frames);
 ours is the mission's trajectory, replayed pose by pose from a random frame of it (the
 robot is driven exactly along its path, at the mission's speeds and turns, without the
-frames it stood still; every frame is rendered afresh and the odometry gets fresh noise). The localizer sees none of
-this: it gets the odometry and the percepts only.
+frames it stood still, and each turn on the spot by its net rotation; every frame is
+rendered afresh and the odometry gets fresh noise). The localizer sees none of this: it
+gets the odometry and the percepts only.
+
+A turn on the spot is replayed as its net rotation at its own rate: the arbiter's look
+around (a full turn to check a place, docs/navigation.md) nets to nothing, and replayed it
+gave the filter 40 frames of one view, weighed every 0.3 rad, and took those frames from the
+kidnapped-robot trial (benchmark buildings: kidnaps recovered 0.9 -> 0.3 before this).
 
 Steps, as named methods of :class:`RouteReplay`:
 
@@ -21,13 +27,46 @@ cannot.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 
 from omnideep.sim.robot import wrap_angle
 
-__all__ = ["RouteReplay"]
+__all__ = ["RouteReplay", "net_turns"]
+
+
+def net_turns(trajectory: np.ndarray, still: float = 0.005) -> np.ndarray:
+    """``trajectory`` ``(T, 3)`` with every run of turns on the spot (frames that moved at
+    most ``still`` metres each) replaced by its net rotation at the run's largest turn per
+    frame, and its net creep at most ``still`` per frame (a full turn on the spot nets to no
+    frame at all)."""
+    out = [trajectory[0]]
+    i, n = 1, len(trajectory)
+    while i < n:
+        if math.hypot(*(trajectory[i, :2] - trajectory[i - 1, :2])) > still:
+            out.append(trajectory[i])
+            i += 1
+            continue
+        j = i
+        while j < n and math.hypot(*(trajectory[j, :2] - trajectory[j - 1, :2])) <= still:
+            j += 1
+        start, end = trajectory[i - 1], trajectory[j - 1]
+        rate = float(np.max(np.abs(wrap_angle(np.diff(trajectory[i - 1 : j, 2])))))
+        net = float(wrap_angle(end[2] - start[2]))
+        # a creep during the run is kept too, at most `still` per frame
+        creep = math.hypot(*(end[:2] - start[:2]))
+        frames = max(
+            int(math.ceil(abs(net) / rate - 1e-9)) if rate > 0 else 0,
+            int(math.ceil(creep / still - 1e-9)),
+        )
+        for k in range(1, frames + 1):
+            f = k / frames
+            xy = start[:2] + f * (end[:2] - start[:2])
+            out.append(np.array([xy[0], xy[1], float(wrap_angle(start[2] + net * f))]))
+        i = j
+    return np.stack(out)
 
 
 class RouteReplay:
@@ -53,6 +92,7 @@ class RouteReplay:
             step = np.hypot(*np.diff(trajectory[:, :2], axis=0).T)
             turn = np.abs(wrap_angle(np.diff(trajectory[:, 2])))
             trajectory = trajectory[np.concatenate([[True], (step > 0.005) | (turn > 0.01)])]
+            trajectory = net_turns(trajectory)
         self.trajectory = trajectory
         self.steps = int(steps)
         self.index = 0

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from omnideep.runtime.path_drive import RouteReplay
+from omnideep.runtime.path_drive import RouteReplay, net_turns
 
 
 def _route(n: int = 61) -> np.ndarray:
@@ -57,6 +57,22 @@ def test_replay_drops_the_frames_the_robot_stood_still():
     route = _route(11)
     paused = np.concatenate([route[:5], np.repeat(route[5:6], 4, axis=0), route[6:]])
     turned = paused.copy()
-    turned[6, 2] = 0.5  # turning on the spot (there and back) is motion: two frames kept
+    turned[6, 2] = route[5, 2] + 0.5  # turning on the spot there and back nets to nothing
     assert len(RouteReplay(paused, steps=3).trajectory) == 11
-    assert len(RouteReplay(turned, steps=3).trajectory) == 13
+    assert len(RouteReplay(turned, steps=3).trajectory) == 11
+
+
+def test_replay_keeps_the_net_rotation_of_a_turn_on_the_spot():
+    route = _route(6)
+    x, y, yaw = route[-1]
+    # a look around: one full turn on the spot at 0.16 rad per frame, then a 90 deg turn
+    look = [[x, y, yaw + 0.16 * k] for k in range(1, 40)] + [[x, y, yaw + 2 * np.pi]]
+    quarter = [[x, y, yaw + 2 * np.pi + 0.15 * k] for k in range(1, 11)]
+    on = [[x + 0.05 * k, y, yaw + 2 * np.pi + 1.5] for k in range(1, 4)]
+    replay = RouteReplay(np.concatenate([route, look, quarter, on]), steps=3).trajectory
+    assert len(replay) == 6 + 10 + 3  # the full turn nets to nothing
+    turns = np.diff(np.unwrap(replay[5:16, 2]))
+    np.testing.assert_allclose(turns, 0.15, atol=1e-9)  # the quarter turn at its own rate
+    np.testing.assert_allclose(replay[5:16, :2], np.tile([x, y], (11, 1)))
+    net = net_turns(np.array([[0.0, 0.0, 0.0], [0.003, 0.0, 0.2], [0.006, 0.0, 0.0]]))
+    assert len(net) == 3 and net[-1, 0] == pytest.approx(0.006)  # the creep is kept
