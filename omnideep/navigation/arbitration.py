@@ -113,9 +113,10 @@ class ArbiterConfig:
             the way it came (:class:`omnideep.navigation.recovery.Retreat`) and restarts,
             this many times per behavior, before it fails (0: it fails at once).
         retreat_distance: how far back along its path the robot backs up, metres.
-        look_frames: when the start place disagrees with a behavior's start places, the
-            robot turns in place once around (its odometry's yaw), for at most this many
-            frames, and decides on the place averaged over the turn (0: reject at once).
+        look_frames: when the start place disagrees with a behavior's start places (or the
+            end place with its end places), the robot turns in place once around (its
+            odometry's yaw), for at most this many frames, and decides on the place averaged
+            over the turn (0: decide at once).
         look_turn_rate: the turn rate of that look around, rad/s.
     """
 
