@@ -305,6 +305,11 @@ class ProgressMonitor:
         return None
 
 
+def _mean_place(probabilities: Sequence[np.ndarray]) -> str:
+    """The place of the highest mean probability over frames."""
+    return PLACE[int(np.argmax(np.mean(probabilities, axis=0)))]
+
+
 def _spread(xy: Sequence[np.ndarray]) -> float:
     """The largest distance of the points ``xy`` (each ``(2,)``) from their centroid, metres."""
     a = np.stack(list(xy))
@@ -444,9 +449,7 @@ class Arbiter:
     @property
     def place(self) -> str | None:
         """The place recogniser's smoothed answer, or None without place input."""
-        if not self._places:
-            return None
-        return PLACE[int(np.argmax(np.mean(self._places, axis=0)))]
+        return _mean_place(self._places) if self._places else None
 
     def _report(
         self, percept: Percept, status: Status, message: str, command: Command
@@ -488,6 +491,20 @@ class Arbiter:
     def _end_look(self) -> None:
         self._look.clear()
         self._look_turned, self._look_yaw = 0.0, None
+
+    def _checked_place(
+        self, percept: Percept, places: tuple[str, ...] | None
+    ) -> tuple[str | None, Command | None]:
+        """The place for a triplet check against ``places`` (steps 2 and 4): the smoothed
+        answer, or, once it disagreed, the look around's: ``(place, turn command)`` while
+        turning, then ``(mean place over the turn, None)``."""
+        place = self.place
+        if places is None or not (self._look or place not in places):
+            return place, None
+        turn = self._look_around(percept)
+        if turn is not None:
+            return place, turn
+        return (_mean_place(self._look) if self._look else place), None
 
     def _look_around(self, percept: Percept) -> Command | None:
         """Step 2's second look: the turn-in-place command while the robot has not yet turned
@@ -577,14 +594,10 @@ class Arbiter:
         behavior = self.mission[self.index]
         # Step 2: activation.
         if self._stages is None:
-            self._start_place = self.place
-            if behavior.start is not None and (self._look or self._start_place not in behavior.start):
-                turn = self._look_around(percept)
-                if turn is not None:
-                    message = f"checking the start place ({self._start_place}): looking around"
-                    return self._report(percept, "verifying", message, turn)
-                if self._look:
-                    self._start_place = PLACE[int(np.argmax(np.mean(self._look, axis=0)))]
+            self._start_place, turn = self._checked_place(percept, behavior.start)
+            if turn is not None:
+                message = f"checking the start place ({self.place}): looking around"
+                return self._report(percept, "verifying", message, turn)
             if behavior.start is not None and self._start_place not in behavior.start:
                 where = self._start_place or "an unknown place (no place recognition)"
                 message = f"cannot start {behavior.name!r} in {where}: needs {' or '.join(behavior.start)}"
@@ -604,15 +617,10 @@ class Arbiter:
             self._verify += 1
             if self._verify < self.config.verify_frames:
                 return self._report(percept, "verifying", "checking the end place", STOP)
-            end = self.place
-            if behavior.end is not None and (self._look or end not in behavior.end):
-                # The same second look as at activation.
-                turn = self._look_around(percept)
-                if turn is not None:
-                    message = f"checking the end place ({end}): looking around"
-                    return self._report(percept, "verifying", message, turn)
-                if self._look:
-                    end = PLACE[int(np.argmax(np.mean(self._look, axis=0)))]
+            end, turn = self._checked_place(percept, behavior.end)
+            if turn is not None:
+                message = f"checking the end place ({self.place}): looking around"
+                return self._report(percept, "verifying", message, turn)
             if behavior.end is None or end in behavior.end:
                 message = f"{behavior.name!r} ended in {end}"
                 self._end("succeeded", message, end)
