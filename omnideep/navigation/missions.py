@@ -7,7 +7,9 @@ A :class:`MissionStep` is the plain description the command language
 =================================  ===================  ===========================================  ===================
 high-level behavior                start places         stages                                       end places
 =================================  ===================  ===========================================  ===================
-follow corridor (until the end)    corridor             corridor following until a wall or a hall    corridor, open_space
+follow corridor (until the end)    corridor             corridor following until a wall, a hall or   corridor, open_space
+                                                        a doorway; out of a doorway, back into the
+                                                        corridor
 follow corridor until door N [S]   corridor             corridor following until door N on side S    corridor, doorway
 follow hallway                     open_space           heading hold until a wall                    open_space
 enter (the N-th) room [on S]       corridor, open_space corridor following until door N on S (when   room
@@ -30,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -45,6 +47,7 @@ from omnideep.navigation.command import Command, RobotLimits, saturate
 from omnideep.navigation.corridor import CorridorConfig, CorridorFollowing, CorridorMemory
 from omnideep.navigation.door_passing import DoorMemory, DoorPassingConfig, DoorTraversal
 from omnideep.navigation.perception import Percept
+from omnideep.navigation.recovery import Retreat, RetreatConfig
 from omnideep.navigation.safety import SafetyConfig
 from omnideep.navigation.stops import FirstOf, StopCondition, UntilDoor, UntilPlace, UntilWall
 from omnideep.sim.robot import wrap_angle
@@ -55,6 +58,7 @@ __all__ = [
     "NavigationConfig",
     "HallwayFollowing",
     "AdvanceIntoPlace",
+    "BackIntoPlace",
     "build_behavior",
     "build_mission",
     "navigator",
@@ -163,6 +167,11 @@ class NavigationConfig:
         open_space_frames: "until the end" of a corridor also holds once the place
             recogniser reports open space for this many frames in a row (the corridor opened
             into a hall).
+        leave_frames: "until the end" also holds once the recogniser reports a doorway or a
+            room for this many frames in a row (the corridor ended in a doorway the corridor
+            following drove into); the robot then backs out into the corridor
+            (:class:`BackIntoPlace`).
+        back_distance: how far that back-out reverses at most, metres.
         out_beyond: "get out of the room" stops this far beyond the door line, metres:
             outside the doorway (0.6 m around a door opening) with the door EKF's error
             (~0.15 m), and outside the doorway of a door facing it across a corridor 1.6 m
@@ -181,6 +190,8 @@ class NavigationConfig:
     hallway_speed: float = 0.35
     hallway_gain: float = 1.0
     open_space_frames: int = 5
+    leave_frames: int = 5
+    back_distance: float = 1.2
     advance_frames: int = 3
     advance_distance: float = 1.5
     out_beyond: float = 0.9
@@ -194,6 +205,8 @@ class NavigationConfig:
                 "hallway_speed": self.hallway_speed > 0,
                 "hallway_gain": self.hallway_gain > 0,
                 "open_space_frames": self.open_space_frames >= 1,
+                "leave_frames": self.leave_frames >= 1,
+                "back_distance": self.back_distance > 0,
                 "advance_frames": self.advance_frames >= 1,
                 "advance_distance": self.advance_distance >= 0,
                 "out_beyond": self.out_beyond > 0,
@@ -308,6 +321,73 @@ class AdvanceIntoPlace:
         )
 
 
+class BackIntoPlace:
+    """After a stop condition that fired too late: reverse straight back until the place
+    recogniser reports one of ``places`` for ``frames`` frames in a row, or ``max_distance``
+    is reversed.
+
+    Corridor following "until the end" drives on where the free space leads: a corridor that
+    ends in an open doorway leads it into the doorway, or through it into the room (tuning
+    buildings 20001, 20009, 20019), before a wall comes within ``wall_distance``. Once the
+    recogniser says doorway or room (``trigger``), this stage takes the robot back the way
+    it just drove (straight back along its heading, the
+    :class:`omnideep.navigation.recovery.Retreat` control, which also stops as soon as the
+    odometry does not follow: something behind). It does nothing when ``trigger`` did not
+    fire (the corridor ended at a wall). It never fails: the end check does.
+
+    Args:
+        places: :data:`omnideep.classes.PLACE` names to back into.
+        trigger: whether to back out at all (read when the stage starts).
+        frames: consecutive frames needed.
+        max_distance: metres at most.
+        limits: velocity limits.
+    """
+
+    name = "backing into the place"
+    stuck_is_done = True
+
+    def __init__(
+        self,
+        places: tuple[str, ...],
+        trigger: Callable[[], bool],
+        frames: int,
+        max_distance: float,
+        limits: RobotLimits,
+    ) -> None:
+        bad = [p for p in places if p not in PLACE]
+        if bad or not places:
+            raise ValueError(f"BackIntoPlace.places must be names in {PLACE}, got {places}")
+        self.places = tuple(places)
+        self.trigger = trigger
+        self.frames = frames
+        config = RetreatConfig(distance=max_distance, speed=0.15, max_frames=int(max_distance / 0.02) + 10)
+        self.retreat = Retreat(config, limits)
+        self.reset()
+
+    def reset(self) -> None:
+        self.retreat.cancel()
+        self._started = False
+        self._streak = 0
+
+    def step(self, percept: Percept) -> StageOutput:
+        o = np.asarray(percept.odometry, np.float64)
+        if not self._started:
+            self._started = True
+            if not self.trigger():
+                return StageOutput(Command(0.0, 0.0), done=True, message="nothing to back out of")
+            d = self.retreat.config.distance
+            behind = o[:2] - np.outer(np.linspace(d, 0.0, 11), [math.cos(o[2]), math.sin(o[2])])
+            self.retreat.start(behind, o)
+        self._streak = self._streak + 1 if percept.place_name in self.places else 0
+        if self._streak >= self.frames:
+            self.retreat.cancel()
+            return StageOutput(Command(0.0, 0.0), done=True, message=f"back in {percept.place_name}")
+        back = self.retreat.step(o, percept.time)
+        if back is None:
+            return StageOutput(Command(0.0, 0.0), done=True, message="backed out")
+        return StageOutput(back, message="backing out")
+
+
 def _side_bearing(side: Side) -> float | None:
     return {"left": math.pi / 2, "right": -math.pi / 2, "any": None}[side]
 
@@ -344,8 +424,23 @@ def build_behavior(
             )
         return UntilDoor(until.side, until.ordinal)
 
+    if step.kind == "follow_corridor" and (step.until is None or step.until.what == "wall"):
+
+        def to_the_end() -> Sequence[Stage]:
+            # ... or into a doorway at the corridor's end: then back out of it.
+            left = UntilPlace(("doorway", "room"), c.leave_frames)
+            stop = FirstOf(
+                left, UntilWall(c.wall_distance), UntilPlace("open_space", c.open_space_frames)
+            )
+            return [
+                CorridorFollowing(stop, c.corridor, c.limits, memory=corridor_memory),
+                BackIntoPlace(
+                    ("corridor",), lambda: stop.fired is left, c.leave_frames, c.back_distance, c.limits
+                ),
+            ]
+
+        return TripletBehavior(name, ("corridor",), to_the_end, ("corridor", "open_space"))
     if step.kind == "follow_corridor":
-        wall = step.until is None or step.until.what == "wall"
         return TripletBehavior(
             name,
             ("corridor",),
@@ -354,11 +449,11 @@ def build_behavior(
                     stop_of(step.until),
                     c.corridor,
                     c.limits,
-                    end_distance=None if wall else c.end_distance,
+                    end_distance=c.end_distance,
                     memory=corridor_memory,
                 )
             ],
-            ("corridor", "open_space") if wall else ("corridor", "doorway"),
+            ("corridor", "doorway"),
         )
     if step.kind == "follow_hallway":
         return TripletBehavior(

@@ -16,13 +16,14 @@ holds) and queries one perception module:
   to door passing.
 * :class:`UntilWall` (free space): the free run ahead (:func:`free_run_ahead`) is shorter
   than ``distance``.
-* :class:`UntilPlace` (place recognition): the most probable place is ``place`` for
-  ``frames`` consecutive frames.
+* :class:`UntilPlace` (place recognition): the most probable place is ``place`` (or one
+  of several) for ``frames`` consecutive frames.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Literal, Protocol
 
 import numpy as np
@@ -263,30 +264,33 @@ class UntilWall:
 
 
 class UntilPlace:
-    """Until the place recogniser reports ``place`` for ``frames`` consecutive frames.
+    """Until the place recogniser reports ``place`` (or one of several places) for
+    ``frames`` consecutive frames.
 
     Args:
-        place: a :data:`omnideep.classes.PLACE` name.
+        place: a :data:`omnideep.classes.PLACE` name, or several.
         frames: consecutive frames needed.
     """
 
     ahead = False
 
-    def __init__(self, place: str, frames: int = 3) -> None:
-        if place not in PLACE:
-            raise ValueError(f"UntilPlace.place must be one of {PLACE}, got {place!r}")
+    def __init__(self, place: str | Sequence[str], frames: int = 3) -> None:
+        places = (place,) if isinstance(place, str) else tuple(place)
+        bad = [p for p in places if p not in PLACE]
+        if bad or not places:
+            raise ValueError(f"UntilPlace.place must be one or more of {PLACE}, got {place!r}")
         if frames < 1:
             raise ValueError(f"UntilPlace.frames must be >= 1, got {frames}")
-        self.place = place
+        self.places = places
         self.frames = frames
-        self.description = f"until {place}"
+        self.description = f"until {' or '.join(places)}"
         self._streak = 0
 
     def reset(self) -> None:
         self._streak = 0
 
     def update(self, percept: Percept) -> bool:
-        self._streak = self._streak + 1 if percept.place_name == self.place else 0
+        self._streak = self._streak + 1 if percept.place_name in self.places else 0
         return self._streak >= self.frames
 
 

@@ -180,6 +180,42 @@ def test_corridor_ends_before_the_commanded_door(floor):
     assert pose[0] > 11.0 and clearance > PIONEER_RADIUS
 
 
+def test_backing_into_the_place_reverses_only_when_triggered_and_stops_in_the_place():
+    from omnideep.classes import PLACE
+    from omnideep.navigation.command import RobotLimits
+    from omnideep.navigation.missions import BackIntoPlace
+    from omnideep.navigation.perception import Percept
+
+    def percept(x, place, t):
+        p = np.zeros(len(PLACE))
+        p[PLACE.index(place)] = 1.0
+        return Percept(time=t, odometry=np.array([x, 0.0, 0.0]), place=p)
+
+    fired = [False]
+    stage = BackIntoPlace(("corridor",), lambda: fired[0], 2, 1.0, RobotLimits())
+    assert stage.step(percept(0.0, "doorway", 0.0)).done  # not triggered: nothing to do
+    fired[0] = True
+    stage.reset()
+    x, t, out = 0.0, 0.0, stage.step(percept(0.0, "doorway", 0.0))
+    assert not out.done and out.command.v < 0 and abs(out.command.w) < 1e-9  # straight back
+    for place in ("doorway", "corridor"):
+        x, t = x + out.command.v * 0.2, t + 0.2
+        out = stage.step(percept(x, place, t))
+        assert not out.done  # one frame of corridor is not enough
+    out = stage.step(percept(x + out.command.v * 0.2, "corridor", t + 0.2))
+    assert out.done and "corridor" in out.message
+    # Never back in the corridor: it stops after reversing its distance.
+    stage.reset()
+    x, t, frames = 0.0, 0.0, 0
+    out = stage.step(percept(x, "room", t))
+    while not out.done:
+        x, t, frames = x + out.command.v * 0.2, t + 0.2, frames + 1
+        out = stage.step(percept(x, "room", t))
+    assert -1.1 < x < -0.9 and frames < 100
+    with pytest.raises(ValueError, match="places"):
+        BackIntoPlace(("kitchen",), lambda: True, 2, 1.0, RobotLimits())
+
+
 def test_advancing_into_the_place_stops_when_recognised_or_after_max_distance():
     from omnideep.classes import PLACE
     from omnideep.navigation.command import RobotLimits

@@ -38,9 +38,21 @@ def test_first_of_holds_when_any_condition_holds():
 
 def test_following_the_corridor_until_the_end_stops_in_a_hall():
     from omnideep.navigation.corridor import CorridorFollowing
-    from omnideep.navigation.missions import MissionStep, build_behavior
+    from omnideep.navigation.missions import BackIntoPlace, MissionStep, build_behavior
 
     behavior = build_behavior(MissionStep("follow_corridor"))
-    (stage,) = behavior.stages()
+    stage, back = behavior.stages()
     assert isinstance(stage, CorridorFollowing) and isinstance(stage.stop, FirstOf)
+    assert isinstance(back, BackIntoPlace) and back.places == ("corridor",)
+    assert "doorway or room" in stage.stop.description
     assert behavior.end == ("corridor", "open_space")
+
+
+def test_until_place_holds_for_any_of_several_places():
+    stop = UntilPlace(("doorway", "room"), frames=2)
+    assert stop.description == "until doorway or room"
+    assert not stop.update(_percept("doorway"))
+    assert stop.update(_percept("room"))  # doorway then room: two frames out of the corridor
+    assert not stop.update(_percept("corridor"))
+    with pytest.raises(ValueError, match="kitchen"):
+        UntilPlace(("doorway", "kitchen"))
