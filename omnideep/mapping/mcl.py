@@ -12,10 +12,16 @@ One update of :class:`MonteCarloLocalizer` runs the particle filter's steps:
    to ``sharpness`` (1 is the thesis; larger values make the filter more decisive);
    particles standing on a cell the map does not know as free are down-weighted;
 3. ``low_variance_resample`` (Probabilistic Robotics, table 4.4) when the effective sample
-   size falls below ``resample_threshold * N``; augmented MCL (table 8.3) replaces a
+   size falls below ``resample_threshold * N``, or when the injection below is due (its
+   fraction above ``inject_resample``: a kidnapped robot's cloud scores uniformly low and
+   keeps a high effective sample size, so waiting for it held the injection back); augmented MCL (table 8.3) replaces a
    fraction ``min(max(0, 1 - w_fast / w_slow), max_injection)`` of the particles with
    random poses over the map's free cells, which recovers a kidnapped robot (``w_slow`` and
-   ``w_fast`` average the likelihood of the particles that were not just injected);
+   ``w_fast`` average the likelihood of the particles that were not just injected); each
+   injected pose is drawn from ``injection_candidates`` uniform ones in proportion to
+   their likelihood under the last measurement (a sensor-guided injection, as in mixture
+   MCL: of 1500 particles spread over a building, hardly one lands within a cell and a few
+   degrees of the truth);
 4. ``estimate``: particles are binned in ``cluster_cell`` squares, 8-connected dense bins
    form clusters, and the pose is the weighted mean of the heaviest cluster (the thesis's
    "cluster with the most particles").
@@ -83,6 +89,11 @@ class MCLConfig:
         jitter_xy, jitter_yaw: std of the noise added to resampled particles, metres / radians.
         alpha_slow, alpha_fast: augmented-MCL averaging rates (``0 <= slow < fast``); injection
             is off with ``alpha_fast = 0``.
+        injection_candidates: each injected particle is drawn from this many uniform free
+            poses, in proportion to their likelihood under the last measurement (1: uniform).
+        inject_resample: resample (and inject) whenever the injection fraction
+            ``1 - w_fast / w_slow`` exceeds this, whatever the effective sample size (None:
+            only on a low effective sample size).
         max_injection: cap of the fraction of particles injected at one resampling (without
             a cap, a low average likelihood keeps replacing most of a forming cluster).
         cluster_cell: side of the clustering bins, metres.
@@ -107,9 +118,11 @@ class MCLConfig:
     resample_threshold: float = 0.5
     jitter_xy: float = 0.02
     jitter_yaw: float = 0.01
-    alpha_slow: float = 0.01
+    alpha_slow: float = 0.05
     alpha_fast: float = 0.2
     max_injection: float = 0.5
+    inject_resample: float | None = 0.1
+    injection_candidates: int = 8
     cluster_cell: float = 0.25
     cluster_min_particles: float = 3.0
     converged_fraction: float = 0.8
@@ -135,6 +148,8 @@ class MCLConfig:
                 "alpha_slow": self.alpha_slow >= 0.0,
                 "alpha_fast": self.alpha_fast == 0.0 or self.alpha_fast > self.alpha_slow,
                 "max_injection": 0.0 <= self.max_injection <= 1.0,
+                "injection_candidates": self.injection_candidates >= 1,
+                "inject_resample": self.inject_resample is None or 0.0 <= self.inject_resample < 1.0,
                 "cluster_cell": self.cluster_cell > 0.0,
                 "cluster_min_particles": self.cluster_min_particles >= 0.0,
                 "converged_fraction": 0.0 < self.converged_fraction <= 1.0,
@@ -501,6 +516,7 @@ class MonteCarloLocalizer:
         self._travel = self._turn = 0.0
         self._first = True
         self._fresh = np.zeros(n, dtype=bool)
+        self._last_measurement: tuple[np.ndarray, np.ndarray] | None = None
 
     def update(
         self,
@@ -559,10 +575,13 @@ class MonteCarloLocalizer:
                 cfg.map_free_threshold,
             )
             self._weigh(likelihood)
+            self._last_measurement = (points, values)
             self.measured = True
             self._first = False
             self._travel = self._turn = 0.0
-            if effective_sample_size(self.weights) < cfg.resample_threshold * len(self.weights):
+            low = effective_sample_size(self.weights) < cfg.resample_threshold * len(self.weights)
+            due_injection = cfg.inject_resample is not None and self._injection() > cfg.inject_resample
+            if low or due_injection:
                 self._resample()
         return self.estimate()
 
@@ -594,6 +613,30 @@ class MonteCarloLocalizer:
         total = w.sum()
         self.weights = w / total if total > 0 else np.full(len(w), 1.0 / len(w))
 
+    def _injected_poses(self, count: int) -> np.ndarray:
+        """``(count, 3)`` poses for the injection: uniform over the free cells, each the pick
+        of ``injection_candidates`` by their likelihood under the last measurement."""
+        cfg = self.config
+        m = cfg.injection_candidates
+        if m <= 1 or self._last_measurement is None:
+            return uniform_free_poses(self.free, self.spec, count, self.rng)
+        candidates = uniform_free_poses(self.free, self.spec, count * m, self.rng)
+        points, values = self._last_measurement
+        likelihood, _ = measurement_model(
+            candidates, points, values, self.match_map, self.spec,
+            cfg.sharpness, cfg.outside_free_weight, cfg.map_free_threshold,
+        )
+        total = float(likelihood.sum())
+        if not total > 0:
+            return candidates[:count]
+        return candidates[self.rng.choice(len(candidates), size=count, p=likelihood / total)]
+
+    def _injection(self) -> float:
+        """Augmented MCL's injection fraction ``max(0, 1 - w_fast / w_slow)`` (0 when off)."""
+        if self.config.alpha_fast > 0.0 and self.w_slow > 0.0:
+            return max(0.0, 1.0 - self.w_fast / self.w_slow)
+        return 0.0
+
     def _resample(self) -> None:
         cfg = self.config
         n = len(self.particles)
@@ -602,13 +645,11 @@ class MonteCarloLocalizer:
         particles += self.rng.standard_normal((n, 3)) * np.array(
             [cfg.jitter_xy, cfg.jitter_xy, cfg.jitter_yaw]
         )
-        p_inject = 0.0
-        if cfg.alpha_fast > 0.0 and self.w_slow > 0.0:
-            p_inject = min(max(0.0, 1.0 - self.w_fast / self.w_slow), cfg.max_injection)
+        p_inject = min(self._injection(), cfg.max_injection)
         inject = self.rng.random(n) < p_inject
         self.injected = int(inject.sum())
         if self.injected:
-            particles[inject] = uniform_free_poses(self.free, self.spec, self.injected, self.rng)
+            particles[inject] = self._injected_poses(self.injected)
         self._fresh = inject
         particles[:, 2] = wrap_angle(particles[:, 2])
         self.particles = particles

@@ -187,19 +187,22 @@ def test_tracking_from_a_known_start(world):
 
 
 def test_global_localisation_from_a_uniform_start(world):
-    """400 particles, five seeded runs along the 12 m tour: at least four localise (converged
-    within 0.15 m over the last 3 m), like the >= 90 % target over many runs."""
+    """400 particles, ten seeded runs along the 12 m tour: at least eight localise (converged
+    within 0.15 m over the last 3 m). The world is nearly symmetric: seeds 1 and 2 first
+    settle on the mirrored pose (with uniform injection seed 2 does not), and localise only
+    near the tour's end."""
     spec, _, occ, path, views = world
-    localised = []
-    for seed in range(5):
+    localised, lost = [], []
+    for seed in range(10):
         mcl = MonteCarloLocalizer(
             occ, spec, MCLConfig(num_particles=400), np.random.default_rng(seed)
         )
         errors, converged = _drive(mcl, path, views, seed=100 + seed)
-        assert errors[0] > 0.3  # lost at the start
+        lost.append(bool(errors[0] > 0.3))
         tail = slice(len(errors) - 60, None)
         localised.append(bool(converged[tail].all() and errors[tail].max() < 0.15))
-    assert sum(localised) >= 4, localised
+    assert sum(lost) >= 7, lost  # most start lost (a first estimate can be right by chance)
+    assert sum(localised) >= 8, localised
 
 
 def test_kidnapped_robot_recovers_by_random_injection(world):
@@ -219,6 +222,29 @@ def test_kidnapped_robot_recovers_by_random_injection(world):
         assert errors[119:125].max() > 0.5  # lost right after the kidnapping
         recovered.append(bool(converged[-20:].all() and errors[-20:].max() < 0.15))
     assert sum(recovered) >= 4, recovered
+
+
+def test_guided_injection_lands_near_the_robot_more_often_than_uniform(world):
+    """After one measurement at the tour's 40th pose, poses injected from 8 candidates each
+    (drawn by likelihood) lie within 0.3 m and 0.3 rad of it over 2.5 times as often as
+    uniform ones."""
+    spec, _, occ, path, views = world
+    truth, view = path[40], views[40]
+
+    def near_fraction(candidates: int) -> float:
+        cfg = MCLConfig(num_particles=2000, injection_candidates=candidates)
+        mcl = MonteCarloLocalizer(occ, spec, cfg, np.random.default_rng(3))
+        mcl.init_global()
+        mcl.update(np.zeros(3), np.zeros(3), view, RES)  # the first update always measures
+        poses = mcl._injected_poses(4000)
+        d = np.hypot(*(poses[:, :2] - truth[:2]).T)
+        dyaw = np.abs(np.angle(np.exp(1j * (poses[:, 2] - truth[2]))))
+        return float(np.mean((d < 0.3) & (dyaw < 0.3)))
+
+    uniform, guided = near_fraction(1), near_fraction(8)
+    assert guided > 2.5 * uniform, (uniform, guided)
+    with pytest.raises(ValueError, match="injection_candidates"):
+        MCLConfig(injection_candidates=0)
 
 
 def test_without_injection_a_kidnapped_robot_stays_lost(world):
