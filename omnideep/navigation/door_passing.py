@@ -91,6 +91,9 @@ class DoorPassingConfig:
             while servoing) puts the robot this far beyond the door line, metres (the
             perception may keep reporting a door ahead from inside the doorway).
         lost_frames: frames without the door (before the exit) that end in failure.
+        closed_frames: consecutive frames the tracked door must be seen closed before the
+            traversal fails ("the door is closed"); one frame's closed answer of a door-state
+            head is not enough (benchmark building 10015 failed on such answers twice).
         approach_frames: the approach gives up homing to the door's normal after this many
             frames and turns to the opening (a goal behind furniture: obstacle avoidance and
             homing took turns for the rest of the mission).
@@ -124,6 +127,7 @@ class DoorPassingConfig:
     exit_beyond: float | None = None
     exit_past: float = 0.3
     lost_frames: int = 5
+    closed_frames: int = 3
     hold_frames: int = 75
     approach_frames: int = 60
     back_lateral: float = 0.5
@@ -152,6 +156,7 @@ class DoorPassingConfig:
                 "exit_beyond": self.exit_beyond is None or self.exit_beyond > 0,
                 "exit_past": self.exit_past > 0,
                 "lost_frames": self.lost_frames >= 1,
+                "closed_frames": self.closed_frames >= 1,
                 "hold_frames": self.hold_frames >= 1,
                 "approach_frames": self.approach_frames >= 1,
                 "back_lateral": self.back_lateral >= 0,
@@ -319,6 +324,7 @@ class DoorTraversal:
         self.expected: float | None = self.initial_bearing
         self._last_odom: np.ndarray | None = None
         self._lost = 0
+        self._closed = 0
         self._exit_from: np.ndarray | None = None
         self._goal_x: float | None = None
         self._servo_from: np.ndarray | None = None
@@ -394,10 +400,13 @@ class DoorTraversal:
                 saturate(c.v0, c.homing.k_gamma * error, self.limits),
                 message="leaving the doorway",
             )
-        if s is not None and s.state == _CLOSED:
+        self._closed = self._closed + 1 if s is not None and s.state == _CLOSED else 0
+        if self._closed >= c.closed_frames:
             return StageOutput(
                 Command(0.0, 0.0), done=True, failed=True, message="the door is closed"
             )
+        if self._closed:
+            return StageOutput(Command(0.0, 0.0), message="the door looks closed: waiting")
         if self.phase == "servo" and not self._facing(o):
             # Turned away from the door (obstacle avoidance in the doorway): not through it
             # whatever the posts do; turn back towards it.

@@ -107,14 +107,13 @@ def test_traversal_goes_through_the_opening(start, lines_up):
         assert "approach" in phases
 
 
-def test_closed_door_fails():
+def test_closed_door_fails_once_seen_closed_for_closed_frames():
     az = panorama_azimuths(256)
     prob = np.where(np.abs(az) < 0.2, 1.0, 0.0)
-    state = np.where(prob > 0, DOOR_STATE.index("closed"), -1)
-    stage = DoorTraversal(bearing=0.0)
-    stage.reset()
-    out = stage.step(
-        Percept(
+
+    def percept(name: str) -> Percept:
+        state = np.where(prob > 0, DOOR_STATE.index(name), -1)
+        return Percept(
             time=0.0,
             odometry=np.zeros(3),
             free=np.ones((10, 10)),
@@ -122,8 +121,16 @@ def test_closed_door_fails():
             door_azimuth=az,
             door_state=state,
         )
-    )
-    assert out.done and out.failed and "closed" in out.message
+
+    stage = DoorTraversal(bearing=0.0)  # closed_frames = 3
+    stage.reset()
+    for _ in range(2):  # closed twice, then open: one frame's answer does not fail it
+        out = stage.step(percept("closed"))
+        assert not out.done and out.command.v == 0.0 and out.command.w == 0.0
+    assert not stage.step(percept("open")).done
+    outs = [stage.step(percept("closed")) for _ in range(3)]
+    assert not any(o.done for o in outs[:2]) and all(o.command.v == 0.0 for o in outs)
+    assert outs[2].done and outs[2].failed and "closed" in outs[2].message
 
 
 @pytest.mark.parametrize("beyond", [None, 0.75])
