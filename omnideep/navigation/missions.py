@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -169,7 +169,8 @@ class NavigationConfig:
             into a hall).
         leave_frames: "until the end" also holds once the recogniser reports a doorway or a
             room for this many frames in a row (the corridor ended in a doorway the corridor
-            following drove into); the robot then backs out into the corridor
+            following drove into); wherever it ends outside the corridor (or a hall), the
+            robot backs out until the recogniser reports a corridor for this many frames
             (:class:`BackIntoPlace`).
         back_distance: how far that back-out reverses at most, metres.
         out_beyond: "get out of the room" stops this far beyond the door line, metres:
@@ -322,22 +323,21 @@ class AdvanceIntoPlace:
 
 
 class BackIntoPlace:
-    """After a stop condition that fired too late: reverse straight back until the place
-    recogniser reports one of ``places`` for ``frames`` frames in a row, or ``max_distance``
-    is reversed.
+    """After corridor following "until the end": where the recogniser does not report one of
+    ``places`` (the robot ended in a doorway or a room), reverse straight back until it
+    reports one of them for ``frames`` frames in a row, or ``max_distance`` is reversed.
 
     Corridor following "until the end" drives on where the free space leads: a corridor that
     ends in an open doorway leads it into the doorway, or through it into the room (tuning
-    buildings 20001, 20009, 20019), before a wall comes within ``wall_distance``. Once the
-    recogniser says doorway or room (``trigger``), this stage takes the robot back the way
-    it just drove (straight back along its heading, the
-    :class:`omnideep.navigation.recovery.Retreat` control, which also stops as soon as the
-    odometry does not follow: something behind). It does nothing when ``trigger`` did not
-    fire (the corridor ended at a wall). It never fails: the end check does.
+    buildings 20001, 20009, 20019), before a wall comes within ``wall_distance``; a door
+    beside the corridor's end puts the robot that stops at the wall in its doorway (20019,
+    20026, 20030). This stage takes the robot back the way it just drove (straight back
+    along its heading, the :class:`omnideep.navigation.recovery.Retreat` control, which also
+    stops as soon as the odometry does not follow: something behind). It does nothing when
+    the recogniser already reports one of ``places``, and it never fails: the end check does.
 
     Args:
-        places: :data:`omnideep.classes.PLACE` names to back into.
-        trigger: whether to back out at all (read when the stage starts).
+        places: :data:`omnideep.classes.PLACE` names to end in.
         frames: consecutive frames needed.
         max_distance: metres at most.
         limits: velocity limits.
@@ -347,18 +347,12 @@ class BackIntoPlace:
     stuck_is_done = True
 
     def __init__(
-        self,
-        places: tuple[str, ...],
-        trigger: Callable[[], bool],
-        frames: int,
-        max_distance: float,
-        limits: RobotLimits,
+        self, places: tuple[str, ...], frames: int, max_distance: float, limits: RobotLimits
     ) -> None:
         bad = [p for p in places if p not in PLACE]
         if bad or not places:
             raise ValueError(f"BackIntoPlace.places must be names in {PLACE}, got {places}")
         self.places = tuple(places)
-        self.trigger = trigger
         self.frames = frames
         config = RetreatConfig(distance=max_distance, speed=0.15, max_frames=int(max_distance / 0.02) + 10)
         self.retreat = Retreat(config, limits)
@@ -371,14 +365,15 @@ class BackIntoPlace:
 
     def step(self, percept: Percept) -> StageOutput:
         o = np.asarray(percept.odometry, np.float64)
+        inside = percept.place_name in self.places
         if not self._started:
             self._started = True
-            if not self.trigger():
-                return StageOutput(Command(0.0, 0.0), done=True, message="nothing to back out of")
+            if inside:
+                return StageOutput(Command(0.0, 0.0), done=True, message=f"in {percept.place_name}")
             d = self.retreat.config.distance
             behind = o[:2] - np.outer(np.linspace(d, 0.0, 11), [math.cos(o[2]), math.sin(o[2])])
             self.retreat.start(behind, o)
-        self._streak = self._streak + 1 if percept.place_name in self.places else 0
+        self._streak = self._streak + 1 if inside else 0
         if self._streak >= self.frames:
             self.retreat.cancel()
             return StageOutput(Command(0.0, 0.0), done=True, message=f"back in {percept.place_name}")
@@ -428,15 +423,14 @@ def build_behavior(
 
         def to_the_end() -> Sequence[Stage]:
             # ... or into a doorway at the corridor's end: then back out of it.
-            left = UntilPlace(("doorway", "room"), c.leave_frames)
             stop = FirstOf(
-                left, UntilWall(c.wall_distance), UntilPlace("open_space", c.open_space_frames)
+                UntilPlace(("doorway", "room"), c.leave_frames),
+                UntilWall(c.wall_distance),
+                UntilPlace("open_space", c.open_space_frames),
             )
             return [
                 CorridorFollowing(stop, c.corridor, c.limits, memory=corridor_memory),
-                BackIntoPlace(
-                    ("corridor",), lambda: stop.fired is left, c.leave_frames, c.back_distance, c.limits
-                ),
+                BackIntoPlace(("corridor", "open_space"), c.leave_frames, c.back_distance, c.limits),
             ]
 
         return TripletBehavior(name, ("corridor",), to_the_end, ("corridor", "open_space"))

@@ -180,7 +180,7 @@ def test_corridor_ends_before_the_commanded_door(floor):
     assert pose[0] > 11.0 and clearance > PIONEER_RADIUS
 
 
-def test_backing_into_the_place_reverses_only_when_triggered_and_stops_in_the_place():
+def test_backing_into_the_place_reverses_only_outside_it_and_stops_back_in_it():
     from omnideep.classes import PLACE
     from omnideep.navigation.command import RobotLimits
     from omnideep.navigation.missions import BackIntoPlace
@@ -191,10 +191,8 @@ def test_backing_into_the_place_reverses_only_when_triggered_and_stops_in_the_pl
         p[PLACE.index(place)] = 1.0
         return Percept(time=t, odometry=np.array([x, 0.0, 0.0]), place=p)
 
-    fired = [False]
-    stage = BackIntoPlace(("corridor",), lambda: fired[0], 2, 1.0, RobotLimits())
-    assert stage.step(percept(0.0, "doorway", 0.0)).done  # not triggered: nothing to do
-    fired[0] = True
+    stage = BackIntoPlace(("corridor", "open_space"), 2, 1.0, RobotLimits())
+    assert stage.step(percept(0.0, "open_space", 0.0)).done  # already there: nothing to do
     stage.reset()
     x, t, out = 0.0, 0.0, stage.step(percept(0.0, "doorway", 0.0))
     assert not out.done and out.command.v < 0 and abs(out.command.w) < 1e-9  # straight back
@@ -213,7 +211,7 @@ def test_backing_into_the_place_reverses_only_when_triggered_and_stops_in_the_pl
         out = stage.step(percept(x, "room", t))
     assert -1.1 < x < -0.9 and frames < 100
     with pytest.raises(ValueError, match="places"):
-        BackIntoPlace(("kitchen",), lambda: True, 2, 1.0, RobotLimits())
+        BackIntoPlace(("kitchen",), 2, 1.0, RobotLimits())
 
 
 def test_advancing_into_the_place_stops_when_recognised_or_after_max_distance():

@@ -43,7 +43,7 @@ def test_following_the_corridor_until_the_end_stops_in_a_hall():
     behavior = build_behavior(MissionStep("follow_corridor"))
     stage, back = behavior.stages()
     assert isinstance(stage, CorridorFollowing) and isinstance(stage.stop, FirstOf)
-    assert isinstance(back, BackIntoPlace) and back.places == ("corridor",)
+    assert isinstance(back, BackIntoPlace) and back.places == ("corridor", "open_space")
     assert "doorway or room" in stage.stop.description
     assert behavior.end == ("corridor", "open_space")
 
