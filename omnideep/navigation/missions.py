@@ -38,7 +38,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from omnideep.classes import PLACE
 from omnideep.config import check_fields, config_from_dict
 from omnideep.navigation.arbitration import Arbiter, ArbiterConfig, TripletBehavior
 from omnideep.navigation.avoidance import AvoidanceConfig
@@ -49,7 +48,14 @@ from omnideep.navigation.door_passing import DoorMemory, DoorPassingConfig, Door
 from omnideep.navigation.perception import Percept
 from omnideep.navigation.recovery import Retreat, RetreatConfig
 from omnideep.navigation.safety import SafetyConfig
-from omnideep.navigation.stops import FirstOf, StopCondition, UntilDoor, UntilPlace, UntilWall
+from omnideep.navigation.stops import (
+    FirstOf,
+    StopCondition,
+    UntilDoor,
+    UntilPlace,
+    UntilWall,
+    place_names,
+)
 from omnideep.sim.robot import wrap_angle
 
 __all__ = [
@@ -289,10 +295,7 @@ class AdvanceIntoPlace:
         gain: float,
         limits: RobotLimits,
     ) -> None:
-        bad = [p for p in places if p not in PLACE]
-        if bad or not places:
-            raise ValueError(f"AdvanceIntoPlace.places must be names in {PLACE}, got {places}")
-        self.places = tuple(places)
+        self.places = place_names(places, "AdvanceIntoPlace.places")
         self.frames = frames
         self.max_distance = max_distance
         self.speed = speed
@@ -349,10 +352,7 @@ class BackIntoPlace:
     def __init__(
         self, places: tuple[str, ...], frames: int, max_distance: float, limits: RobotLimits
     ) -> None:
-        bad = [p for p in places if p not in PLACE]
-        if bad or not places:
-            raise ValueError(f"BackIntoPlace.places must be names in {PLACE}, got {places}")
-        self.places = tuple(places)
+        self.places = place_names(places, "BackIntoPlace.places")
         self.frames = frames
         config = RetreatConfig(distance=max_distance, speed=0.15, max_frames=int(max_distance / 0.02) + 10)
         self.retreat = Retreat(config, limits)

@@ -33,7 +33,9 @@ from omnideep.navigation.door_ekf import DoorEKF, DoorEKFConfig
 from omnideep.navigation.perception import DoorSighting, Percept, door_sightings
 from omnideep.sim.robot import wrap_angle
 
-__all__ = ["StopCondition", "UntilDoor", "UntilWall", "UntilPlace", "FirstOf", "free_run_ahead"]
+__all__ = [
+    "StopCondition", "UntilDoor", "UntilWall", "UntilPlace", "FirstOf", "free_run_ahead", "place_names"
+]
 
 Side = Literal["left", "right", "any"]
 
@@ -263,6 +265,18 @@ class UntilWall:
         return self.run < self.distance
 
 
+def place_names(places: str | Sequence[str], owner: str) -> tuple[str, ...]:
+    """``places`` (one name or several) as a tuple of :data:`omnideep.classes.PLACE` names.
+
+    Raises:
+        ValueError: none given, or a name that is no place; the message names ``owner``.
+    """
+    names = (places,) if isinstance(places, str) else tuple(places)
+    if not names or any(p not in PLACE for p in names):
+        raise ValueError(f"{owner} must be one or more of {PLACE}, got {places!r}")
+    return names
+
+
 class UntilPlace:
     """Until the place recogniser reports ``place`` (or one of several places) for
     ``frames`` consecutive frames.
@@ -275,10 +289,7 @@ class UntilPlace:
     ahead = False
 
     def __init__(self, place: str | Sequence[str], frames: int = 3) -> None:
-        places = (place,) if isinstance(place, str) else tuple(place)
-        bad = [p for p in places if p not in PLACE]
-        if bad or not places:
-            raise ValueError(f"UntilPlace.place must be one or more of {PLACE}, got {place!r}")
+        places = place_names(place, "UntilPlace.place")
         if frames < 1:
             raise ValueError(f"UntilPlace.frames must be >= 1, got {frames}")
         self.places = places
