@@ -93,7 +93,7 @@ class DoorPassingConfig:
         lost_frames: frames without the door (before the exit) that end in failure.
         closed_frames: consecutive frames the tracked door must be seen closed before the
             traversal fails ("the door is closed"); one frame's closed answer of a door-state
-            head is not enough (benchmark building 10015 failed on such answers twice).
+            head is not enough (tuning building 20030 lost its mission to one such frame).
         approach_frames: the approach gives up homing to the door's normal after this many
             frames and turns to the opening (a goal behind furniture: obstacle avoidance and
             homing took turns for the rest of the mission).

@@ -175,8 +175,8 @@ class NavigationConfig:
             into a hall).
         leave_frames: "until the end" also holds once the recogniser reports a doorway or a
             room for this many frames in a row (the corridor ended in a doorway the corridor
-            following drove into); wherever it ends outside the corridor (or a hall), the
-            robot backs out until the recogniser reports a corridor for this many frames
+            following drove into); wherever it ends outside a corridor or a hall, the robot
+            backs out until the recogniser reports one for this many frames
             (:class:`BackIntoPlace`).
         back_distance: how far that back-out reverses at most, metres.
         out_beyond: "get out of the room" stops this far beyond the door line, metres:
@@ -334,7 +334,7 @@ class BackIntoPlace:
     ends in an open doorway leads it into the doorway, or through it into the room (tuning
     buildings 20001, 20009, 20019), before a wall comes within ``wall_distance``; a door
     beside the corridor's end puts the robot that stops at the wall in its doorway (20019,
-    20026, 20030). This stage takes the robot back the way it just drove (straight back
+    20026 and 20030 with a candidate place model that recognised those doorways). This stage takes the robot back the way it just drove (straight back
     along its heading, the :class:`omnideep.navigation.recovery.Retreat` control, which also
     stops as soon as the odometry does not follow: something behind). It does nothing when
     the recogniser already reports one of ``places``, and it never fails: the end check does.
@@ -354,6 +354,8 @@ class BackIntoPlace:
     ) -> None:
         self.places = place_names(places, "BackIntoPlace.places")
         self.frames = frames
+        # 0.15 m/s backwards; the frame budget covers the distance at 0.02 m a frame
+        # (a 10 Hz loop at 0.2 m/s) with room to spare, then the retreat gives up.
         config = RetreatConfig(distance=max_distance, speed=0.15, max_frames=int(max_distance / 0.02) + 10)
         self.retreat = Retreat(config, limits)
         self.reset()
