@@ -354,8 +354,8 @@ class BackIntoPlace:
     ) -> None:
         self.places = place_names(places, "BackIntoPlace.places")
         self.frames = frames
-        # 0.15 m/s backwards; the frame budget covers the distance at 0.02 m a frame
-        # (a 10 Hz loop at 0.2 m/s) with room to spare, then the retreat gives up.
+        # 0.15 m/s backwards (3 cm a frame at 5 Hz); the retreat gives up after one frame
+        # per 2 cm of the distance, plus 10.
         config = RetreatConfig(distance=max_distance, speed=0.15, max_frames=int(max_distance / 0.02) + 10)
         self.retreat = Retreat(config, limits)
         self.reset()
