@@ -297,6 +297,7 @@ class AdvanceIntoPlace:
     ) -> None:
         self.places = place_names(places, "AdvanceIntoPlace.places")
         self.frames = frames
+        self._arrived = UntilPlace(self.places, frames)
         self.max_distance = max_distance
         self.speed = speed
         self.gain = gain
@@ -306,14 +307,13 @@ class AdvanceIntoPlace:
     def reset(self) -> None:
         self._from: np.ndarray | None = None
         self._heading: float | None = None
-        self._streak = 0
+        self._arrived.reset()
 
     def step(self, percept: Percept) -> StageOutput:
         o = np.asarray(percept.odometry, np.float64)
         if self._from is None:
             self._from, self._heading = o.copy(), float(o[2])
-        self._streak = self._streak + 1 if percept.place_name in self.places else 0
-        if self._streak >= self.frames:
+        if self._arrived.update(percept):
             return StageOutput(Command(0.0, 0.0), done=True, message=f"in {percept.place_name}")
         if math.hypot(*(o[:2] - self._from[:2])) >= self.max_distance:
             return StageOutput(
@@ -354,6 +354,7 @@ class BackIntoPlace:
     ) -> None:
         self.places = place_names(places, "BackIntoPlace.places")
         self.frames = frames
+        self._back = UntilPlace(self.places, frames)
         # 0.15 m/s backwards (3 cm a frame at 5 Hz); the retreat gives up after one frame
         # per 2 cm of the distance, plus 10.
         config = RetreatConfig(distance=max_distance, speed=0.15, max_frames=int(max_distance / 0.02) + 10)
@@ -363,20 +364,18 @@ class BackIntoPlace:
     def reset(self) -> None:
         self.retreat.cancel()
         self._started = False
-        self._streak = 0
+        self._back.reset()
 
     def step(self, percept: Percept) -> StageOutput:
         o = np.asarray(percept.odometry, np.float64)
-        inside = percept.place_name in self.places
         if not self._started:
             self._started = True
-            if inside:
+            if percept.place_name in self.places:
                 return StageOutput(Command(0.0, 0.0), done=True, message=f"in {percept.place_name}")
             d = self.retreat.config.distance
             behind = o[:2] - np.outer(np.linspace(d, 0.0, 11), [math.cos(o[2]), math.sin(o[2])])
             self.retreat.start(behind, o)
-        self._streak = self._streak + 1 if inside else 0
-        if self._streak >= self.frames:
+        if self._back.update(percept):
             self.retreat.cancel()
             return StageOutput(Command(0.0, 0.0), done=True, message=f"back in {percept.place_name}")
         back = self.retreat.step(o, percept.time)
