@@ -36,8 +36,11 @@ from omnideep.sim.robot import wrap_angle
 
 __all__ = ["RouteReplay", "net_turns"]
 
+#: A frame that moved at most this far stood still or turned on the spot, metres.
+STILL = 0.005
 
-def net_turns(trajectory: np.ndarray, still: float = 0.005) -> np.ndarray:
+
+def net_turns(trajectory: np.ndarray, still: float = STILL) -> np.ndarray:
     """``trajectory`` ``(T, 3)`` with every run of turns on the spot (frames that moved at
     most ``still`` metres each) replaced by its net rotation at the run's largest turn per
     frame, and its net creep at most ``still`` per frame (a full turn on the spot nets to no
@@ -91,7 +94,7 @@ class RouteReplay:
             # nothing from a robot at rest (it measures only after moving)
             step = np.hypot(*np.diff(trajectory[:, :2], axis=0).T)
             turn = np.abs(wrap_angle(np.diff(trajectory[:, 2])))
-            trajectory = trajectory[np.concatenate([[True], (step > 0.005) | (turn > 0.01)])]
+            trajectory = trajectory[np.concatenate([[True], (step > STILL) | (turn > 0.01)])]
             trajectory = net_turns(trajectory)
         self.trajectory = trajectory
         self.steps = int(steps)
