@@ -412,23 +412,20 @@ def build_behavior(
             places, c.advance_frames, c.advance_distance, c.hallway_speed, c.hallway_gain, c.limits
         )
 
+    def the_end() -> list[StopCondition]:
+        # The end of a corridor: a wall ahead, or the corridor opening into a hall.
+        return [UntilWall(c.wall_distance), UntilPlace("open_space", c.open_space_frames)]
+
     def stop_of(until: Until | None) -> StopCondition:
         if until is None or until.what == "wall":
-            # The end of a corridor: a wall ahead, or the corridor opening into a hall.
-            return FirstOf(
-                UntilWall(c.wall_distance), UntilPlace("open_space", c.open_space_frames)
-            )
+            return FirstOf(*the_end())
         return UntilDoor(until.side, until.ordinal)
 
     if step.kind == "follow_corridor" and (step.until is None or step.until.what == "wall"):
 
         def to_the_end() -> Sequence[Stage]:
             # ... or into a doorway at the corridor's end: then back out of it.
-            stop = FirstOf(
-                UntilPlace(("doorway", "room"), c.leave_frames),
-                UntilWall(c.wall_distance),
-                UntilPlace("open_space", c.open_space_frames),
-            )
+            stop = FirstOf(UntilPlace(("doorway", "room"), c.leave_frames), *the_end())
             return [
                 CorridorFollowing(stop, c.corridor, c.limits, memory=corridor_memory),
                 BackIntoPlace(("corridor", "open_space"), c.leave_frames, c.back_distance, c.limits),
