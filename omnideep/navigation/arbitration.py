@@ -22,6 +22,10 @@ The :class:`Arbiter` runs a mission (a list of them) one frame at a time:
    cannot hit anything with the robot's disc footprint, so it passes and ends a manoeuvre);
    a stage stuck on the spot first backs the robot up along the way it came
    (:mod:`omnideep.navigation.recovery`, ``recoveries`` times per behavior) and starts again;
+   last, the **footprint guard** (:mod:`omnideep.navigation.footprint`) refuses a forward
+   command whose next frame brings the robot's disc within ``footprint_margin`` of an
+   obstacle it approaches (a grid cell or a sonar echo beside it, outside the avoidance's
+   strip) and turns the robot away from it in place instead;
 4. **end check**: after the last stage the robot stands still for ``verify_frames`` frames
    and the place recogniser's answer is compared with the commanded end places (a
    disagreeing answer gets the same second look as at activation): the behavior
@@ -54,10 +58,11 @@ from omnideep.navigation.command import (
     odometry_held,
     saturate,
 )
+from omnideep.navigation.footprint import grid_obstacles, guard_command, sonar_echoes
 from omnideep.navigation.perception import FreeSpaceMemory, Percept
 from omnideep.navigation.recovery import PathHistory, Retreat, RetreatConfig
 from omnideep.navigation.safety import SafetyConfig, SafetySupervisor
-from omnideep.sim.robot import pose_between, pose_compose, wrap_angle
+from omnideep.sim.robot import PIONEER_RADIUS, pose_between, pose_compose, wrap_angle
 
 __all__ = [
     "ArbiterConfig",
@@ -118,6 +123,12 @@ class ArbiterConfig:
             odometry's yaw), for at most this many frames, and decides on the place averaged
             over the turn (0: decide at once).
         look_turn_rate: the turn rate of that look around, rad/s.
+        footprint_margin: the footprint guard keeps this clearance beyond the robot's disc
+            (``radius``) to the obstacles (grid cells, sonar echoes) a forward command
+            approaches (:mod:`omnideep.navigation.footprint`), metres; None turns it off.
+        footprint_horizon: how far ahead the guard predicts a command, seconds (one frame
+            at the loop's 5 Hz).
+        radius: the robot's footprint radius, metres.
     """
 
     place_window: int = 5
@@ -138,6 +149,9 @@ class ArbiterConfig:
     retreat_distance: float = 0.5
     look_frames: int = 60
     look_turn_rate: float = 0.8
+    footprint_margin: float | None = 0.08
+    footprint_horizon: float = 0.2
+    radius: float = PIONEER_RADIUS
 
     def __post_init__(self) -> None:
         check_fields(
@@ -158,6 +172,9 @@ class ArbiterConfig:
                 "retreat_distance": self.retreat_distance > 0,
                 "look_frames": self.look_frames >= 0,
                 "look_turn_rate": self.look_turn_rate > 0,
+                "footprint_margin": self.footprint_margin is None or self.footprint_margin >= 0,
+                "footprint_horizon": self.footprint_horizon > 0,
+                "radius": self.radius > 0,
             },
         )
 
@@ -633,7 +650,7 @@ class Arbiter:
         if self.retreat.active:
             back = self.retreat.step(percept.odometry, percept.time)
             if back is not None:
-                return self._report(percept, "running", f"{stage.name}: backing up", back)
+                return self._guarded(percept, "running", f"{stage.name}: backing up", back)
             # Backed up: the stage starts again from there.
             stage.reset()
             self.avoidance.reset()
@@ -657,7 +674,7 @@ class Arbiter:
             self.progress.reset()
             back = self.retreat.step(percept.odometry, percept.time)
             assert back is not None
-            return self._report(percept, "running", f"{stage.name}: {stuck}; backing up", back)
+            return self._guarded(percept, "running", f"{stage.name}: {stuck}; backing up", back)
         if stuck is not None:
             message = f"{stage.name} failed: {stuck}"
             self._end("failed", message)
@@ -675,7 +692,7 @@ class Arbiter:
         if out.command.v <= 0.0:
             # A turn in place cannot hit anything (a disc robot): it passes, no manoeuvre.
             self.avoidance.reset()
-            return self._report(percept, "running", out.message, out.command)
+            return self._guarded(percept, "running", out.message, out.command)
         desired = out.command.w * self.config.steer_horizon
         avoid = self.avoidance.step(
             percept.free,
@@ -690,5 +707,31 @@ class Arbiter:
                 if obstacle is not None
                 else "clearing an obstacle"
             )
-            return self._report(percept, "avoiding", what, avoid)
-        return self._report(percept, "running", out.message, out.command)
+            return self._guarded(percept, "avoiding", what, avoid)
+        return self._guarded(percept, "running", out.message, out.command)
+
+    def _guarded(
+        self, percept: Percept, status: Status, message: str, command: Command
+    ) -> tuple[Command, Report]:
+        """Step 3's last check: the footprint guard on the command (module docstring)."""
+        margin = self.config.footprint_margin
+        if margin is not None and percept.free is not None:
+            points = grid_obstacles(
+                percept.free, percept.resolution, self.avoidance.config.free_threshold
+            )
+            if percept.sonar is not None:
+                echoes = sonar_echoes(percept.sonar, max_range=percept.sonar_max_range)
+                points = np.concatenate([points, echoes])
+            command, why = guard_command(
+                points,
+                command,
+                horizon=self.config.footprint_horizon,
+                radius=self.config.radius,
+                margin=margin,
+                turn_rate=self.config.look_turn_rate,
+                # inside the footprint by more than half a cell: noise, or a remembered bump
+                ignore_within=self.config.radius - percept.resolution / 2.0,
+            )
+            if why is not None:
+                status, message = "avoiding", why
+        return self._report(percept, status, message, command)

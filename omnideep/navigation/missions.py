@@ -374,7 +374,8 @@ class BackIntoPlace:
                 return StageOutput(Command(0.0, 0.0), done=True, message=f"in {percept.place_name}")
             d = self.retreat.config.distance
             behind = o[:2] - np.outer(np.linspace(d, 0.0, 11), [math.cos(o[2]), math.sin(o[2])])
-            self.retreat.start(behind, o)
+            started = self.retreat.start(behind, o)
+            assert started, "the line behind the robot starts `distance` away"
         if self._back.update(percept):
             self.retreat.cancel()
             return StageOutput(Command(0.0, 0.0), done=True, message=f"back in {percept.place_name}")

@@ -65,6 +65,9 @@ class Percept:
             scan is not used for obstacle avoidance).
         laser_mount_x: the scanner's position on the robot's ``x`` axis, metres.
         laser_max_range: readings at or beyond this hit nothing, metres.
+        sonar: ``(16,)`` sonar ring ranges in ring order (:data:`omnideep.sim.sonar.SONAR_RING`),
+            metres, or None (then the footprint guard uses the grid alone).
+        sonar_max_range: sonar readings at or beyond this are no echo, metres.
     """
 
     time: float
@@ -79,6 +82,8 @@ class Percept:
     laser_azimuth: np.ndarray | None = None
     laser_mount_x: float = 0.0
     laser_max_range: float = math.inf
+    sonar: np.ndarray | None = None
+    sonar_max_range: float = math.inf
 
     def __post_init__(self) -> None:
         _check(self.odometry, (3,), "odometry")
@@ -93,6 +98,7 @@ class Percept:
             _check(self.door_state, (n,), "door_state")
         if self.laser is not None and self.laser_azimuth is not None:
             _check(self.laser_azimuth, (len(self.laser),), "laser_azimuth")
+        _check(self.sonar, (16,), "sonar")
         if not self.resolution > 0:
             raise ValueError(f"Percept.resolution must be > 0 m, got {self.resolution}")
 

@@ -114,10 +114,11 @@ class PathHistory:
 
 def _target_index(path: np.ndarray, position: np.ndarray, distance: float) -> int | None:
     """Index of the newest point of ``path`` ``(N, 2)`` at least ``distance`` from
-    ``position`` ``(2,)``, or None."""
+    ``position`` ``(2,)``, or None (a point at the distance to within rounding counts)."""
     if not len(path):
         return None
-    far = np.flatnonzero(np.hypot(*(path - np.asarray(position, np.float64)[:2]).T) >= distance)
+    d = np.hypot(*(path - np.asarray(position, np.float64)[:2]).T)
+    far = np.flatnonzero(d >= distance - 1e-9)
     return None if not len(far) else int(far[-1])
 
 

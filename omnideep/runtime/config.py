@@ -10,6 +10,7 @@ from typing import Any, Literal
 import yaml
 
 from omnideep.config import check_fields, config_from_dict
+from omnideep.navigation.missions import NavigationConfig
 from omnideep.sim.building import BuildingConfig
 from omnideep.sim.simulator import RigConfig
 
@@ -71,6 +72,10 @@ class RunConfig:
         kidnap_at: frame of the localisation drive at which the robot is carried to a random
             pose without its odometry noticing (the kidnapped-robot trial); None: no kidnap.
         mcap_image_every: log every n-th omni image to the MCAP file (poses every frame).
+        navigation: every parameter of the behaviors, obstacle avoidance, door passing, the
+            safety supervisor and the arbiter
+            (:class:`omnideep.navigation.missions.NavigationConfig`; e.g.
+            ``navigation: {arbiter: {footprint_margin: 0.05}}``).
         faults: fault injection (:class:`omnideep.runtime.faults.FaultConfig`):
             ``drop_frames`` (frame indices whose camera image is lost), ``odometry_spike``
             (a frame index whose odometry jumps by 1 m), ``person_at_frame`` (a person steps
@@ -105,6 +110,7 @@ class RunConfig:
     converged_frames: int = 5
     kidnap_at: int | None = None
     mcap_image_every: int = 5
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
     faults: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:

@@ -100,7 +100,7 @@ def run_job(
     )
     from omnideep.mapping.semantic_map import SemanticMap, semantic_accuracy
     from omnideep.navigation.avoidance import ObstacleAvoidance
-    from omnideep.navigation.missions import NavigationConfig, navigator
+    from omnideep.navigation.missions import navigator
     from omnideep.runtime.loop import (
         World,
         localise,
@@ -120,7 +120,7 @@ def run_job(
     building = generate_building(config.building, seed=config.seed, style=config.style)
     world = World(building, Simulator(building, config.rig, nthreads=1), rng)
     perception = build_perception(config, building)
-    nav = NavigationConfig()
+    nav = config.navigation
     arbiter = navigator(config.mission, nav)
     spec = map_spec(building, config.map_resolution)
     occupancy = OccupancyGrid(spec, OccupancyConfig(range_gate=config.map_range_gate))

@@ -226,7 +226,7 @@ def run_mission(
                     log.log(t, f"fault: {event}", level="warning")
         frame = world.render(pose, odo + spike, t, step)
         t0 = time.perf_counter()
-        percept = _with_laser_geometry(perception.percept(frame), rig)
+        percept = _with_range_sensors(perception.percept(frame), frame, rig)
         if step in dropped:
             percept = Percept(time=percept.time, odometry=percept.odometry, resolution=percept.resolution)
             out.events.append({"step": step, "fault": "dropped_frame"})
@@ -313,13 +313,18 @@ def run_mission(
     return out
 
 
-def _with_laser_geometry(percept: Percept, rig: Any) -> Percept:
-    """The percept with the rig's laser geometry, so that obstacle avoidance can use the scan."""
-    if percept.laser is None:
+def _with_range_sensors(percept: Percept, frame: Frame, rig: Any) -> Percept:
+    """The percept with the rig's laser geometry, so that obstacle avoidance can use the scan,
+    and the frame's sonar ring, for the footprint guard (:mod:`omnideep.navigation.footprint`)."""
+    if percept.laser is not None:
+        percept = dataclasses.replace(
+            percept, laser_azimuth=laser_azimuths(rig.laser), laser_mount_x=float(rig.laser.mount_x),
+            laser_max_range=float(rig.laser.max_range),
+        )
+    if frame.sonar is None:
         return percept
     return dataclasses.replace(
-        percept, laser_azimuth=laser_azimuths(rig.laser), laser_mount_x=float(rig.laser.mount_x),
-        laser_max_range=float(rig.laser.max_range),
+        percept, sonar=np.asarray(frame.sonar, np.float64), sonar_max_range=float(rig.sonar.max_range)
     )
 
 

@@ -308,7 +308,12 @@ def test_laser_hits_are_not_grown_while_threading_a_doorway():
     ranges = np.minimum(ranges, 8.0)
 
     def status(stage):
-        arbiter = Arbiter([TripletBehavior("thread", ("corridor",), lambda: [stage], None)])
+        # The footprint guard would stop the robot in a passage with 5 cm either side (its
+        # margin is 8 cm; test_footprint.py): this is the laser's growth alone.
+        arbiter = Arbiter(
+            [TripletBehavior("thread", ("corridor",), lambda: [stage], None)],
+            ArbiterConfig(footprint_margin=None),
+        )
         reports = []
         for k in range(3):
             p = frame(0.2 * k)

@@ -214,6 +214,23 @@ def test_backing_into_the_place_reverses_only_outside_it_and_stops_back_in_it():
         BackIntoPlace(("kitchen",), 2, 1.0, RobotLimits())
 
 
+def test_backing_into_the_place_reverses_from_any_heading():
+    # Tuning building 20017 (session 8): at this odometry pose the line behind the robot
+    # started 1.1999999999999997 m away, the retreat found no point 1.2 m back, and the
+    # back-out ended at once ("backed out") in the doorway it was meant to leave.
+    from omnideep.classes import PLACE
+    from omnideep.navigation.command import RobotLimits
+    from omnideep.navigation.missions import BackIntoPlace
+    from omnideep.navigation.perception import Percept
+
+    p = np.zeros(len(PLACE))
+    p[PLACE.index("room")] = 1.0
+    for yaw in (-0.6101, *np.linspace(-np.pi, np.pi, 37)):
+        stage = BackIntoPlace(("corridor",), 5, 1.2, RobotLimits())
+        out = stage.step(Percept(time=0.0, odometry=np.array([16.5027, -5.8228, yaw]), place=p))
+        assert not out.done and out.command.v < 0, yaw
+
+
 def test_advancing_into_the_place_stops_when_recognised_or_after_max_distance():
     from omnideep.classes import PLACE
     from omnideep.navigation.command import RobotLimits

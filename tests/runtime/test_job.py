@@ -85,6 +85,18 @@ def test_run_config_rejects_unknown_fields_and_faults(tmp_path):
         RunConfig(faults={"earthquake": 3})
 
 
+def test_run_config_sets_navigation_parameters_and_names_a_bad_one(tmp_path):
+    nav = tmp_path / "nav.yaml"
+    nav.write_text("navigation:\n  arbiter:\n    footprint_margin: null\n  wall_distance: 1.0\n")
+    config = load_run_config(nav)
+    assert config.navigation.arbiter.footprint_margin is None
+    assert config.navigation.wall_distance == 1.0
+    assert config.navigation.arbiter.place_window == 5  # the rest keep their defaults
+    nav.write_text("navigation:\n  arbiter:\n    footprint: 0.1\n")
+    with pytest.raises(ValueError, match=r"navigation\.arbiter.*footprint"):
+        load_run_config(nav)
+
+
 def test_repository_default_config_loads(repo_root):
     config = load_run_config(repo_root / "configs" / "run" / "default.yaml")
     from omnideep.navigation.language import parse_mission
