@@ -129,6 +129,12 @@ class ArbiterConfig:
         footprint_horizon: how far ahead the guard predicts a command, seconds (one frame
             at the loop's 5 Hz).
         radius: the robot's footprint radius, metres.
+        tug_turns: a stage and obstacle avoidance turning the robot in place against each
+            other this many times in a row (:class:`TugOfWar`) hand the robot to obstacle
+            avoidance alone, which turns it to the nearest clear heading and drives on ...
+            (0 turns it off)
+        commit_frames: ... for at most this many frames ...
+        commit_distance: ... or this far, metres; then the stage starts again from there.
     """
 
     place_window: int = 5
@@ -152,6 +158,9 @@ class ArbiterConfig:
     footprint_margin: float | None = 0.08
     footprint_horizon: float = 0.2
     radius: float = PIONEER_RADIUS
+    tug_turns: int = 4
+    commit_frames: int = 20
+    commit_distance: float = 0.4
 
     def __post_init__(self) -> None:
         check_fields(
@@ -175,6 +184,9 @@ class ArbiterConfig:
                 "footprint_margin": self.footprint_margin is None or self.footprint_margin >= 0,
                 "footprint_horizon": self.footprint_horizon > 0,
                 "radius": self.radius > 0,
+                "tug_turns": self.tug_turns >= 0,
+                "commit_frames": self.commit_frames >= 1,
+                "commit_distance": self.commit_distance > 0,
             },
         )
 
@@ -252,6 +264,51 @@ class BehaviorResult:
     start_place: str | None
     end_place: str | None
     frames: int
+
+
+class TugOfWar:
+    """Detects a stage and obstacle avoidance turning the robot in place against each other.
+
+    Near a door the stage turns the robot towards the opening; the wide strip along that
+    heading is blocked by the door's posts, so obstacle avoidance turns it back to the nearest
+    clear heading; there the stage turns it towards the door again, and the robot turns back
+    and forth on the spot until the stuck rule fails the behavior (tuning building 20029
+    leaving its room, 160 frames of +0.65 / -0.26 rad/s in place). Each turn in place whose
+    sign is opposite to the previous one's, by the other party, with the robot still within
+    ``radius`` of where the tugging began, is one tug.
+
+    Args:
+        tugs: tugs in a row that make a tug of war.
+        radius: the robot moving this far ends the count, metres.
+    """
+
+    def __init__(self, tugs: int, radius: float = 0.05) -> None:
+        if tugs < 1 or not radius > 0:
+            raise ValueError(f"TugOfWar needs tugs >= 1 and radius > 0; got {tugs}, {radius}")
+        self.tugs, self.radius = tugs, radius
+        self.reset()
+
+    def reset(self) -> None:
+        self._count = 0
+        self._last: tuple[str, float] | None = None  # (who, sign) of the last turn in place
+        self._anchor: np.ndarray | None = None
+
+    def update(self, who: str, command: Command, odometry: np.ndarray) -> bool:
+        """Record this frame's command (``who``: ``"stage"`` or ``"avoidance"``); True once
+        ``tugs`` tugs came in a row."""
+        xy = np.asarray(odometry, np.float64)[:2]
+        if self._anchor is None or math.hypot(*(xy - self._anchor)) > self.radius:
+            self._count, self._last, self._anchor = 0, None, xy.copy()
+        if command.v != 0.0 or command.w == 0.0:
+            self._count, self._last = 0, None
+            return False
+        sign = math.copysign(1.0, command.w)
+        if self._last is not None and self._last[0] != who and self._last[1] != sign:
+            self._count += 1
+        elif self._last is not None and self._last[0] != who:
+            self._count = 0
+        self._last = (who, sign)
+        return self._count >= self.tugs
 
 
 class ProgressMonitor:
@@ -457,6 +514,8 @@ class Arbiter:
         self.path = PathHistory(retreat.spacing, retreat.history)
         self.retreat = Retreat(retreat, limits)
         self._recoveries = 0  # retreats of the running behavior
+        self.tug = TugOfWar(config.tug_turns) if config.tug_turns > 0 else None
+        self._commit: tuple[int, np.ndarray] | None = None  # (frames left, where it began)
 
     @property
     def finished(self) -> bool:
@@ -499,6 +558,7 @@ class Arbiter:
         self.avoidance.reset()
         self.progress.reset()
         self.retreat.cancel()
+        self._untug()
         self.index = (
             len(self.mission)
             if status != "succeeded" and self.config.abort_on_failure
@@ -689,8 +749,14 @@ class Arbiter:
             if self._stage >= len(self._stages):
                 self._places.clear()  # the end check sees only frames from the end position
             return self._report(percept, "running", out.message, STOP)
+        if self._commit is not None:
+            committed = self._committed(percept)
+            if committed is not None:
+                return committed
         if out.command.v <= 0.0:
             # A turn in place cannot hit anything (a disc robot): it passes, no manoeuvre.
+            if self._tugged("stage", out.command, percept):
+                return self._committed(percept) or self._report(percept, "running", out.message, STOP)
             self.avoidance.reset()
             return self._guarded(percept, "running", out.message, out.command)
         desired = out.command.w * self.config.steer_horizon
@@ -701,6 +767,7 @@ class Arbiter:
             narrow=bool(getattr(stage, "narrow", False)),
         )
         if avoid is not None:
+            self._tugged("avoidance", avoid, percept)
             obstacle = self.avoidance.obstacle
             what = (
                 f"obstacle at {obstacle.distance:.2f} m"
@@ -709,6 +776,38 @@ class Arbiter:
             )
             return self._guarded(percept, "avoiding", what, avoid)
         return self._guarded(percept, "running", out.message, out.command)
+
+    def _untug(self) -> None:
+        if self.tug is not None:
+            self.tug.reset()
+        self._commit = None
+
+    def _tugged(self, who: str, command: Command, percept: Percept) -> bool:
+        """Feed the tug-of-war detector; on a tug of war, commit to obstacle avoidance."""
+        if self.tug is None or not self.tug.update(who, command, percept.odometry):
+            return False
+        self.tug.reset()
+        self.avoidance.reset()
+        self._commit = (self.config.commit_frames, np.asarray(percept.odometry, np.float64)[:2].copy())
+        return True
+
+    def _committed(self, percept: Percept) -> tuple[Command, Report] | None:
+        """A frame of the committed manoeuvre: obstacle avoidance alone, towards the nearest
+        clear heading on its latched side and on along it; None once it is over (the stage,
+        which kept running unheard, steers again from where the robot got to)."""
+        assert self._commit is not None and percept.free is not None
+        left, start = self._commit
+        moved = math.hypot(*(np.asarray(percept.odometry, np.float64)[:2] - start))
+        if left <= 0 or moved >= self.config.commit_distance:
+            self._commit = None
+            self.avoidance.reset()
+            return None
+        self._commit = (left - 1, start)
+        avoid = self.avoidance.step(percept.free, percept.resolution, desired=0.0)
+        if avoid is None:  # clear straight on
+            avoid = saturate(self.avoidance.config.v_a, 0.0, self.limits)
+        message = "stage and obstacle avoidance turned against each other: avoiding alone"
+        return self._guarded(percept, "avoiding", message, avoid)
 
     def _guarded(
         self, percept: Percept, status: Status, message: str, command: Command

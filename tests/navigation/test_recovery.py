@@ -110,3 +110,73 @@ def test_retreat_follows_the_recorded_path_not_the_chord_and_stops_when_held():
     assert first.v < 0 and abs(first.w) < 0.05  # straight back south, along the recorded leg
     held = r.step(pose, 0.2)  # the odometry did not move: held
     assert held is None and not r.active
+
+
+def test_tug_of_war_counts_opposite_turns_in_place_by_turns_of_the_two_parties():
+    from omnideep.navigation.arbitration import TugOfWar
+    from omnideep.navigation.command import Command
+
+    here = np.zeros(3)
+    tug = TugOfWar(3)
+    assert not tug.update("stage", Command(0.0, -0.6), here)
+    assert not tug.update("stage", Command(0.0, -0.6), here)  # the same party: no tug
+    assert not tug.update("avoidance", Command(0.0, 0.7), here)  # 1
+    assert not tug.update("stage", Command(0.0, -0.6), here)  # 2
+    assert tug.update("avoidance", Command(0.0, 0.7), here)  # 3: a tug of war
+    tug.reset()
+    for who in ("stage", "avoidance", "stage"):
+        tug.update(who, Command(0.0, 0.5 if who == "stage" else -0.5), here)
+    assert not tug.update("avoidance", Command(0.2, -0.5), here)  # driving on ends the count
+    assert not tug.update("stage", Command(0.0, 0.5), here)
+    tug.reset()
+    for k, who in enumerate(("stage", "avoidance", "stage", "avoidance")):
+        moved = np.array([0.03 * k, 0.0, 0.0])  # 9 cm by the fourth: not on the spot
+        assert not tug.update(who, Command(0.0, 0.5 if who == "stage" else -0.5), moved)
+    with pytest.raises(ValueError, match="tugs >= 1"):
+        TugOfWar(0)
+
+
+def test_a_stage_and_obstacle_avoidance_turning_against_each_other_hand_over_to_avoidance():
+    """A stage turning the robot towards a heading a wall 0.45 m ahead blocks, obstacle
+    avoidance turning it back to a clear heading: on the spot for ever without the tug-of-war
+    rule; with it, obstacle avoidance alone takes the robot away, then the stage steers again."""
+    from omnideep.navigation.behavior import StageOutput
+    from omnideep.navigation.command import Command
+    from omnideep.navigation.perception import birdseye_xy
+
+    x, y = birdseye_xy((120, 120), 0.05)
+
+    def seen(pose):  # a wall x = 0.45 m, y in [-1.5, 0.25] m, in the robot's bird's-eye grid
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        wx, wy = pose[0] + c * x - s * y, pose[1] + s * x + c * y
+        free = np.ones((120, 120), np.float32)
+        free[(np.abs(wx - 0.45) < 0.05) & (wy >= -1.5) & (wy <= 0.25)] = 0.0
+        return free
+
+    class FaceThenDrive:
+        name = "to the door"
+
+        def reset(self) -> None:
+            pass
+
+        def step(self, percept):
+            error = -0.1 - float(percept.odometry[2])
+            if abs(error) > 0.15:
+                return StageOutput(Command(0.0, math.copysign(0.65, error)), message="turning")
+            return StageOutput(Command(0.2, 0.0), message="driving")
+
+    def run(tug_turns):
+        config = ArbiterConfig(look_frames=0, memory=False, tug_turns=tug_turns, footprint_margin=None)
+        arbiter = Arbiter([TripletBehavior("door", ("corridor",), lambda: [FaceThenDrive()], None)], config)
+        pose, messages = np.array([0.0, 0.0, 0.3]), []
+        for k in range(60):
+            command, report = arbiter.step(frame(0.2 * k, odom=pose, free=seen(pose)))
+            messages.append(report.message)
+            pose = unicycle_step(pose, command.v, command.w, 0.2)
+        return math.hypot(*pose[:2]), messages
+
+    stuck, _ = run(0)
+    assert stuck < 1e-9
+    away, messages = run(4)
+    assert away > 0.4 and any("turned against each other" in m for m in messages)
+    assert messages[-1] in ("turning", "driving")  # the stage steers again

@@ -142,6 +142,7 @@ def test_summary_compares_each_figure_with_its_target():
 
 
 def test_a_robot_held_against_an_obstacle_stops_and_counts_one_collision():
+    """... and the loop hands the arbiter each frame's sonar ring (the footprint guard's)."""
     from omnideep.mapping.occupancy import OccupancyGrid
     from omnideep.mapping.semantic_map import SemanticMap
     from omnideep.navigation.command import Command
@@ -152,9 +153,12 @@ def test_a_robot_held_against_an_obstacle_stops_and_counts_one_collision():
 
     class Forward:  # always full speed ahead: it must hit the corridor's end wall
         mission, results, finished = [], [], False
+        sonar = []
 
         def step(self, percept, now=None):
             from omnideep.navigation.arbitration import Report
+
+            self.sonar.append(percept.sonar)
 
             return Command(0.5, 0.0), Report(now or 0.0, 0, "forward", "", "running", "", None, Command(0.5, 0.0))
 
@@ -169,6 +173,8 @@ def test_a_robot_held_against_an_obstacle_stops_and_counts_one_collision():
     )
     assert out.collisions == 1 and out.contact_frames == 4
     assert out.events[-1]["status"] == "stuck" and out.steps < 200
+    ahead = np.array([s[3:5].min() for s in Forward.sonar])  # the front pair, +-10 deg
+    assert ahead[-1] < 0.3 < ahead[0]  # the wall came near
 
 
 def test_localisation_start_lies_where_the_map_is_known():
