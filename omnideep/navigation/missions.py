@@ -45,7 +45,7 @@ from omnideep.navigation.behavior import Stage, StageOutput
 from omnideep.navigation.command import Command, RobotLimits, saturate
 from omnideep.navigation.corridor import CorridorConfig, CorridorFollowing, CorridorMemory
 from omnideep.navigation.door_passing import DoorMemory, DoorPassingConfig, DoorTraversal
-from omnideep.navigation.perception import Percept
+from omnideep.navigation.perception import Percept, door_sightings
 from omnideep.navigation.recovery import Retreat, RetreatConfig
 from omnideep.navigation.safety import SafetyConfig
 from omnideep.navigation.stops import (
@@ -179,6 +179,8 @@ class NavigationConfig:
             backs out until the recogniser reports one for this many frames
             (:class:`BackIntoPlace`).
         back_distance: how far that back-out reverses at most, metres.
+        doorway_aperture: the back-out also runs while a door sighting subtends this much
+            (the robot stands in its doorway; :class:`BackIntoPlace`), radians; None: never.
         out_beyond: "get out of the room" stops this far beyond the door line, metres:
             outside the doorway (0.6 m around a door opening) with the door EKF's error
             (~0.15 m), and outside the doorway of a door facing it across a corridor 1.6 m
@@ -199,6 +201,7 @@ class NavigationConfig:
     open_space_frames: int = 5
     leave_frames: int = 5
     back_distance: float = 1.2
+    doorway_aperture: float | None = math.radians(75.0)
     advance_frames: int = 3
     advance_distance: float = 1.5
     out_beyond: float = 0.9
@@ -214,6 +217,8 @@ class NavigationConfig:
                 "open_space_frames": self.open_space_frames >= 1,
                 "leave_frames": self.leave_frames >= 1,
                 "back_distance": self.back_distance > 0,
+                "doorway_aperture": self.doorway_aperture is None
+                or 0 < self.doorway_aperture < 2 * math.pi,
                 "advance_frames": self.advance_frames >= 1,
                 "advance_distance": self.advance_distance >= 0,
                 "out_beyond": self.out_beyond > 0,
@@ -327,8 +332,10 @@ class AdvanceIntoPlace:
 
 class BackIntoPlace:
     """After corridor following "until the end": where the recogniser does not report one of
-    ``places`` (the robot ended in a doorway or a room), reverse straight back until it
-    reports one of them for ``frames`` frames in a row, or ``max_distance`` is reversed.
+    ``places`` (the robot ended in a doorway or a room), or a door sighting subtends at least
+    ``doorway_aperture`` (the robot stands in a door's doorway), reverse straight back until
+    it reports one of them, with no such door, for ``frames`` frames in a row, or
+    ``max_distance`` is reversed.
 
     Corridor following "until the end" drives on where the free space leads: a corridor that
     ends in an open doorway leads it into the doorway, or through it into the room (tuning
@@ -339,21 +346,38 @@ class BackIntoPlace:
     stops as soon as the odometry does not follow: something behind). It does nothing when
     the recogniser already reports one of ``places``, and it never fails: the end check does.
 
+    The door test (session 8) is for a corridor that ends beside a door: stopped at the wall,
+    the robot stood in that door's doorway (within 0.6 m of its opening) while the recogniser
+    said corridor (tuning buildings 20019, 20021, 20026). From 0.6 m, a 0.9 m opening
+    subtends 74 degrees; at the stop of "until the end" on tuning 20000-20031 the widest door
+    sighting was 77-103 degrees in all 6 runs that stopped in a doorway, and 7-73 degrees in
+    the 21 that did not.
+
     Args:
         places: :data:`omnideep.classes.PLACE` names to end in.
         frames: consecutive frames needed.
         max_distance: metres at most.
         limits: velocity limits.
+        doorway_aperture: radians (None: no door test).
+        door_threshold: door-probability threshold of a sighting.
     """
 
     name = "backing into the place"
     stuck_is_done = True
 
     def __init__(
-        self, places: tuple[str, ...], frames: int, max_distance: float, limits: RobotLimits
+        self,
+        places: tuple[str, ...],
+        frames: int,
+        max_distance: float,
+        limits: RobotLimits,
+        doorway_aperture: float | None = None,
+        door_threshold: float = 0.5,
     ) -> None:
         self.places = place_names(places, "BackIntoPlace.places")
         self.frames = frames
+        self.doorway_aperture = doorway_aperture
+        self.door_threshold = door_threshold
         self._back = UntilPlace(self.places, frames)
         # 0.15 m/s backwards (3 cm a frame at 5 Hz); the retreat gives up after one frame
         # per 2 cm of the distance, plus 10.
@@ -365,18 +389,33 @@ class BackIntoPlace:
         self.retreat.cancel()
         self._started = False
         self._back.reset()
+        self._door_clear = 0  # frames in a row without a door this wide
+
+    def in_doorway(self, percept: Percept) -> bool:
+        """Whether a door sighting subtends at least ``doorway_aperture``."""
+        if self.doorway_aperture is None or percept.door_prob is None:
+            return False
+        sightings = door_sightings(
+            percept.door_prob,
+            percept.door_azimuth,
+            threshold=self.door_threshold,
+            state=percept.door_state,
+        )
+        return any(s.aperture >= self.doorway_aperture for s in sightings)
 
     def step(self, percept: Percept) -> StageOutput:
         o = np.asarray(percept.odometry, np.float64)
+        door = self.in_doorway(percept)
+        self._door_clear = 0 if door else self._door_clear + 1
         if not self._started:
             self._started = True
-            if percept.place_name in self.places:
+            if percept.place_name in self.places and not door:
                 return StageOutput(Command(0.0, 0.0), done=True, message=f"in {percept.place_name}")
             d = self.retreat.config.distance
             behind = o[:2] - np.outer(np.linspace(d, 0.0, 11), [math.cos(o[2]), math.sin(o[2])])
             started = self.retreat.start(behind, o)
             assert started, "the line behind the robot starts `distance` away"
-        if self._back.update(percept):
+        if self._back.update(percept) and self._door_clear >= self.frames:
             self.retreat.cancel()
             return StageOutput(Command(0.0, 0.0), done=True, message=f"back in {percept.place_name}")
         back = self.retreat.step(o, percept.time)
@@ -429,7 +468,14 @@ def build_behavior(
             stop = FirstOf(UntilPlace(("doorway", "room"), c.leave_frames), *the_end())
             return [
                 CorridorFollowing(stop, c.corridor, c.limits, memory=corridor_memory),
-                BackIntoPlace(("corridor", "open_space"), c.leave_frames, c.back_distance, c.limits),
+                BackIntoPlace(
+                    ("corridor", "open_space"),
+                    c.leave_frames,
+                    c.back_distance,
+                    c.limits,
+                    doorway_aperture=c.doorway_aperture,
+                    door_threshold=c.door.threshold,
+                ),
             ]
 
         return TripletBehavior(name, ("corridor",), to_the_end, ("corridor", "open_space"))

@@ -252,3 +252,38 @@ def test_advancing_into_the_place_stops_when_recognised_or_after_max_distance():
     assert stage.step(percept(1.5, "doorway")).done
     with pytest.raises(ValueError, match="places"):
         AdvanceIntoPlace(("kitchen",), 2, 1.5, 0.3, 1.0, RobotLimits())
+
+
+def test_backing_out_of_a_doorway_the_recogniser_calls_corridor():
+    # A corridor ending beside a door (tuning 20019, 20021, 20026): the recogniser says
+    # corridor, but the door's opening subtends 90 deg: the robot stands in its doorway and
+    # reverses until the door looks narrower than 75 deg for `frames` frames in a row.
+    from omnideep.classes import PLACE
+    from omnideep.navigation.command import RobotLimits
+    from omnideep.navigation.missions import BackIntoPlace
+    from omnideep.navigation.perception import Percept, panorama_azimuths
+
+    az = panorama_azimuths(256)
+    corridor = np.zeros(len(PLACE))
+    corridor[PLACE.index("corridor")] = 1.0
+
+    def percept(x, t, door_deg):
+        door = np.where(np.abs(az - np.pi / 2) <= np.radians(door_deg) / 2, 0.9, 0.05)  # on the left
+        return Percept(
+            time=t, odometry=np.array([x, 0.0, 0.0]), place=corridor,
+            door_prob=door, door_azimuth=az, door_state=np.zeros(256, np.int64),
+        )
+
+    stage = BackIntoPlace(("corridor",), 2, 1.2, RobotLimits(), doorway_aperture=np.radians(75.0))
+    x, t, out = 0.0, 0.0, stage.step(percept(0.0, 0.0, 90.0))
+    assert not out.done and out.command.v < 0
+    widths = [90.0, 60.0, 80.0, 60.0, 60.0]  # narrower, wider again, then narrower twice
+    for k, w in enumerate(widths):
+        x, t = x + out.command.v * 0.2, t + 0.2
+        out = stage.step(percept(x, t, w))
+        assert out.done == (k == len(widths) - 1), k
+    # with the door test off, or a narrow door, a corridor needs no back-out
+    off = BackIntoPlace(("corridor",), 2, 1.2, RobotLimits())
+    assert off.step(percept(0.0, 0.0, 90.0)).done
+    stage.reset()
+    assert stage.step(percept(0.0, 0.0, 60.0)).done
