@@ -22,6 +22,8 @@ The :class:`Arbiter` runs a mission (a list of them) one frame at a time:
    cannot hit anything with the robot's disc footprint, so it passes and ends a manoeuvre);
    a stage stuck on the spot first backs the robot up along the way it came
    (:mod:`omnideep.navigation.recovery`, ``recoveries`` times per behavior) and starts again;
+   a stage and obstacle avoidance turning the robot in place against each other
+   (:class:`TugOfWar`, ``tug_turns``) hand it to obstacle avoidance alone for a short way;
    last, the **footprint guard** (:mod:`omnideep.navigation.footprint`) refuses a forward
    command whose next frame brings the robot's disc within ``footprint_margin`` of an
    obstacle it approaches (a grid cell or a sonar echo beside it, outside the avoidance's
@@ -134,7 +136,8 @@ class ArbiterConfig:
             avoidance alone, which turns it to the nearest clear heading and drives on ...
             (0 turns it off)
         commit_frames: ... for at most this many frames ...
-        commit_distance: ... or this far, metres; then the stage starts again from there.
+        commit_distance: ... or this far, metres; then the stage, which kept running
+            unheard, steers again from there.
     """
 
     place_window: int = 5

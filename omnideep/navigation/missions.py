@@ -344,7 +344,8 @@ class BackIntoPlace:
     20026 and 20030 with a candidate place model that recognised those doorways). This stage takes the robot back the way it just drove (straight back
     along its heading, the :class:`omnideep.navigation.recovery.Retreat` control, which also
     stops as soon as the odometry does not follow: something behind). It does nothing when
-    the recogniser already reports one of ``places``, and it never fails: the end check does.
+    the recogniser already reports one of ``places`` and no door is that wide, and it never
+    fails: the end check does.
 
     The door test (session 8) is for a corridor that ends beside a door: stopped at the wall,
     the robot stood in that door's doorway (within 0.6 m of its opening) while the recogniser
