@@ -564,17 +564,7 @@ class MonteCarloLocalizer:
                 cfg.occupied_threshold,
                 cfg.free_threshold,
             )
-            likelihood, _ = measurement_model(
-                self.particles,
-                points,
-                values,
-                self.match_map,
-                self.spec,
-                cfg.sharpness,
-                cfg.outside_free_weight,
-                cfg.map_free_threshold,
-            )
-            self._weigh(likelihood)
+            self._weigh(self._likelihood(self.particles, points, values))
             self._last_measurement = (points, values)
             self.measured = True
             self._first = False
@@ -613,19 +603,30 @@ class MonteCarloLocalizer:
         total = w.sum()
         self.weights = w / total if total > 0 else np.full(len(w), 1.0 / len(w))
 
+    def _likelihood(self, poses: np.ndarray, points: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """Step 2's likelihood of ``poses`` ``(N, 3)`` under a measurement (the selected local
+        cells ``points`` and their ``values``), on this filter's map and settings."""
+        cfg = self.config
+        likelihood, _ = measurement_model(
+            poses,
+            points,
+            values,
+            self.match_map,
+            self.spec,
+            cfg.sharpness,
+            cfg.outside_free_weight,
+            cfg.map_free_threshold,
+        )
+        return likelihood
+
     def _injected_poses(self, count: int) -> np.ndarray:
         """``(count, 3)`` poses for the injection: uniform over the free cells, each the pick
         of ``injection_candidates`` by their likelihood under the last measurement."""
-        cfg = self.config
-        m = cfg.injection_candidates
+        m = self.config.injection_candidates
         if m <= 1 or self._last_measurement is None:
             return uniform_free_poses(self.free, self.spec, count, self.rng)
         candidates = uniform_free_poses(self.free, self.spec, count * m, self.rng)
-        points, values = self._last_measurement
-        likelihood, _ = measurement_model(
-            candidates, points, values, self.match_map, self.spec,
-            cfg.sharpness, cfg.outside_free_weight, cfg.map_free_threshold,
-        )
+        likelihood = self._likelihood(candidates, *self._last_measurement)
         total = float(likelihood.sum())
         if not total > 0:
             return candidates[:count]
