@@ -31,7 +31,11 @@ The :class:`Arbiter` runs a mission (a list of them) one frame at a time:
 4. **end check**: after the last stage the robot stands still for ``verify_frames`` frames
    and the place recogniser's answer is compared with the commanded end places (a
    disagreeing answer gets the same second look as at activation): the behavior
-   *succeeded* or *failed* (also on a stage failure or after ``max_frames``).
+   *succeeded* or *failed* (also on a stage failure or after ``max_frames``);
+5. **retry**: a failed stage, or a wrong end place where the attempt ended in one of the
+   behavior's start places (no progress), is tried again ``retries`` times (a behavior
+   tree's retry node): the stage starts afresh, after backing up along the way the robot
+   came when a stage failed; only then the behavior fails.
 
 Each frame returns the command and a :class:`Report`; finished behaviors are listed in
 :attr:`Arbiter.results`.
@@ -77,7 +81,15 @@ __all__ = [
 ]
 
 Status = Literal[
-    "running", "avoiding", "stopped", "verifying", "rejected", "succeeded", "failed", "finished"
+    "running",
+    "avoiding",
+    "stopped",
+    "verifying",
+    "retrying",
+    "rejected",
+    "succeeded",
+    "failed",
+    "finished",
 ]
 
 
@@ -138,6 +150,17 @@ class ArbiterConfig:
         commit_frames: ... for at most this many frames ...
         commit_distance: ... or this far, metres; then the stage, which kept running
             unheard, steers again from there.
+        retries: a behavior that fails (a stage fails, or stays stuck after its
+            ``recoveries``, or the end check finds a place not among its end places) tries
+            again this many times before it fails, as a behavior tree's retry node does
+            (nav2's ``RecoveryNode``): a failed stage is started afresh, after backing the
+            robot up along its path (``retreat_distance``) where the path allows. A wrong end
+            place is retried only where the attempt made no progress, i.e. it ended in one of
+            the behavior's start places other than a doorway (a doorway is half-way, and
+            going through the door again from there led back); the behavior's last stage
+            that can take the robot into another place (not one that only carries it on,
+            ``retry_from`` False) starts again where the robot stands. Timeouts and
+            rejections are not retried. 0 turns it off.
     """
 
     place_window: int = 5
@@ -164,6 +187,7 @@ class ArbiterConfig:
     tug_turns: int = 4
     commit_frames: int = 20
     commit_distance: float = 0.4
+    retries: int = 1
 
     def __post_init__(self) -> None:
         check_fields(
@@ -190,6 +214,7 @@ class ArbiterConfig:
                 "tug_turns": self.tug_turns >= 0,
                 "commit_frames": self.commit_frames >= 1,
                 "commit_distance": self.commit_distance > 0,
+                "retries": self.retries >= 0,
             },
         )
 
@@ -259,6 +284,8 @@ class BehaviorResult:
         message: why.
         start_place, end_place: the recogniser's answer at activation and at the end.
         frames: frames it was active.
+        retried: why each earlier attempt failed (``ArbiterConfig.retries``); empty when
+            the first attempt ended it.
     """
 
     name: str
@@ -267,6 +294,7 @@ class BehaviorResult:
     start_place: str | None
     end_place: str | None
     frames: int
+    retried: tuple[str, ...] = ()
 
 
 class TugOfWar:
@@ -517,6 +545,7 @@ class Arbiter:
         self.path = PathHistory(retreat.spacing, retreat.history)
         self.retreat = Retreat(retreat, limits)
         self._recoveries = 0  # retreats of the running behavior
+        self._retried: list[str] = []  # why the running behavior's earlier attempts failed
         self.tug = TugOfWar(config.tug_turns) if config.tug_turns > 0 else None
         self._commit: tuple[int, np.ndarray] | None = None  # (frames left, where it began)
 
@@ -553,8 +582,11 @@ class Arbiter:
         b = self.mission[self.index]
         end = self.place if end_place is None else end_place
         self.results.append(
-            BehaviorResult(b.name, status, message, self._start_place, end, self._frames)
+            BehaviorResult(
+                b.name, status, message, self._start_place, end, self._frames, tuple(self._retried)
+            )
         )
+        self._retried.clear()
         self._stages = None
         self._stage = self._frames = self._verify = self._recoveries = 0
         self._end_look()
@@ -706,8 +738,15 @@ class Arbiter:
                 self._end("succeeded", message, end)
                 return self._report(percept, "succeeded", message, STOP)
             message = f"{behavior.name!r} ended in {end or 'an unknown place'}, commanded {' or '.join(behavior.end)}"
-            self._end("failed", message, end)
-            return self._report(percept, "failed", message, STOP)
+            if behavior.start is None or end not in behavior.start or end == "doorway":
+                # Progress the stages cannot take up again (ArbiterConfig.retries): no retry.
+                self._end("failed", message, end)
+                return self._report(percept, "failed", message, STOP)
+            restart = max(
+                (i for i, s in enumerate(self._stages) if getattr(s, "retry_from", True)),
+                default=len(self._stages) - 1,
+            )
+            return self._failed(percept, message, restart, back_up=False, end_place=end)
         # Step 3: the stage, with obstacle avoidance above it (unless the behavior loops).
         stage = self._stages[self._stage]
         if self.retreat.active:
@@ -739,15 +778,11 @@ class Arbiter:
             assert back is not None
             return self._guarded(percept, "running", f"{stage.name}: {stuck}; backing up", back)
         if stuck is not None:
-            message = f"{stage.name} failed: {stuck}"
-            self._end("failed", message)
-            return self._report(percept, "failed", message, STOP)
+            return self._failed(percept, f"{stage.name} failed: {stuck}", self._stage)
         out = stage.step(percept)
         if out.done:
             if out.failed:
-                message = f"{stage.name} failed: {out.message}"
-                self._end("failed", message)
-                return self._report(percept, "failed", message, STOP)
+                return self._failed(percept, f"{stage.name} failed: {out.message}", self._stage)
             self._stage += 1
             if self._stage >= len(self._stages):
                 self._places.clear()  # the end check sees only frames from the end position
@@ -779,6 +814,39 @@ class Arbiter:
             )
             return self._guarded(percept, "avoiding", what, avoid)
         return self._guarded(percept, "running", out.message, out.command)
+
+    def _failed(
+        self,
+        percept: Percept,
+        message: str,
+        restart: int,
+        *,
+        back_up: bool = True,
+        end_place: str | None = None,
+    ) -> tuple[Command, Report]:
+        """A failure of the running behavior: it tries again from stage ``restart`` (after
+        backing up, with ``back_up``) while it has retries left (``ArbiterConfig.retries``),
+        else it ends failed."""
+        assert self._stages is not None
+        if len(self._retried) >= self.config.retries:
+            self._end("failed", message, end_place)
+            return self._report(percept, "failed", message, STOP)
+        self._retried.append(message)
+        self._stage = restart
+        for s in self._stages[restart:]:
+            s.reset()
+        self._verify = 0
+        self._end_look()
+        self.avoidance.reset()
+        self.progress.reset()
+        self.retreat.cancel()
+        self._untug()
+        attempt = f"{message}; trying again ({len(self._retried) + 1} of {self.config.retries + 1})"
+        if back_up and self.retreat.start(self.path.points, percept.odometry):
+            back = self.retreat.step(percept.odometry, percept.time)
+            assert back is not None
+            return self._guarded(percept, "retrying", f"{attempt}, backing up", back)
+        return self._report(percept, "retrying", attempt, STOP)
 
     def _untug(self) -> None:
         if self.tug is not None:

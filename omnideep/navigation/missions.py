@@ -290,6 +290,9 @@ class AdvanceIntoPlace:
     name = "advancing into the place"
     #: The arbiter ends this stage where a stuck robot got to (the end check decides).
     stuck_is_done = True
+    #: A wrong end place is not retried from here: straight on from a wrong place leads to
+    #: no other (the arbiter retries the stage before, ``ArbiterConfig.retries``).
+    retry_from = False
 
     def __init__(
         self,

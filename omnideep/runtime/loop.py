@@ -288,6 +288,7 @@ def run_mission(
                     "end_place_recognised": result.end_place,
                     "end_place_true": true_place,
                     "success": bool(ok),
+                    "retried": list(result.retried),
                     "frames": int(result.frames),
                     "step": step,
                 }
@@ -308,7 +309,7 @@ def run_mission(
         out.behaviors.append(
             {"name": behavior.name, "status": "not_reached", "message": f"mission stopped after {out.steps} frames",
              "end_place_commanded": list(behavior.end) if behavior.end else None, "end_place_recognised": None,
-             "end_place_true": None, "success": False, "frames": 0, "step": out.steps}
+             "end_place_true": None, "success": False, "retried": [], "frames": 0, "step": out.steps}
         )
     return out
 

@@ -127,12 +127,62 @@ def test_end_place_is_verified():
     ok = TripletBehavior("follow", ("corridor",), lambda: [Scripted(2)], ("corridor",))
     wrong = TripletBehavior("enter", ("corridor",), lambda: [Scripted(2)], ("room",))
     arbiter = Arbiter([ok, wrong], ArbiterConfig(verify_frames=2, look_frames=0))
-    reports = [arbiter.step(frame(0.2 * k)) for k in range(12)]
+    reports = [arbiter.step(frame(0.2 * k)) for k in range(16)]
     statuses = [r.status for _, r in reports]
     assert "verifying" in statuses
     assert [r.status for r in arbiter.results] == ["succeeded", "failed"]
     assert "commanded room" in arbiter.results[1].message
+    # tried once more (ArbiterConfig.retries) before it failed
+    assert statuses.count("retrying") == 1 and len(arbiter.results[1].retried) == 1
     assert reports[-1][1].status == "finished" and reports[-1][0] == Command(0.0, 0.0)
+
+
+class Carrier(Scripted):
+    """A stage that only carries the robot on: a wrong end place is not retried from it."""
+
+    name = "carrier"
+    retry_from = False
+
+    def __init__(self, frames: int = 2) -> None:
+        super().__init__(frames)
+        self.resets = 0
+
+    def reset(self) -> None:
+        super().reset()
+        self.resets += 1
+
+
+def test_a_wrong_end_place_is_retried_from_the_last_stage_that_can_change_the_place():
+    """The end check says corridor after the first attempt and room after the second: the
+    behavior succeeds on its retry, which ran the door stage again, not only the carrier."""
+    door, carry = Scripted(3), Carrier(2)
+    b = TripletBehavior("enter", ("corridor",), lambda: [door, carry], ("room",))
+    arbiter = Arbiter([b], ArbiterConfig(verify_frames=1, look_frames=0, retries=1))
+    reports = []
+    for k in range(30):
+        place = "room" if any(r.status == "retrying" for r in reports) else "corridor"
+        reports.append(arbiter.step(frame(0.2 * k, place=place))[1])
+        if arbiter.finished:
+            break
+    (result,) = arbiter.results
+    assert result.status == "succeeded" and result.end_place == "room"
+    assert len(result.retried) == 1 and "commanded room" in result.retried[0]
+    retry = next(k for k, r in enumerate(reports) if r.status == "retrying")
+    stages = [r.stage for r in reports[retry + 1 :] if r.status == "running"]
+    assert stages[0] == "scripted" and "carrier" in stages  # the door stage first, again
+    assert reports[retry].command == Command(0.0, 0.0)  # no back-up after a wrong end place
+    # An end in a doorway, or in a place the behavior does not start in, is progress: no retry.
+    for ended in ("doorway", "room"):
+        leave = TripletBehavior("get out", ("room", "doorway"), lambda: [Scripted(2)], ("corridor",))
+        arbiter = Arbiter([leave], ArbiterConfig(verify_frames=1, look_frames=0, retries=1))
+        run(arbiter, [frame(0.2 * k, place=ended) for k in range(8)])
+        (result,) = arbiter.results
+        assert result.status == "failed" and bool(result.retried) == (ended == "room")
+    # Without retries the same run fails at the first end check.
+    door, carry = Scripted(3), Carrier(2)
+    arbiter = Arbiter([b], ArbiterConfig(verify_frames=1, look_frames=0, retries=0))
+    run(arbiter, [frame(0.2 * k) for k in range(12)])
+    assert [r.status for r in arbiter.results] == ["failed"] and not arbiter.results[0].retried
 
 
 def test_unknown_place_rejects_a_constrained_start():
@@ -211,7 +261,7 @@ def test_a_behavior_going_round_in_circles_fails_and_the_mission_goes_on():
     """A robot circling on a 0.3 m radius (0.5 rad/s) makes no progress: the behavior fails
     after the monitor's window instead of running out of frames, and the next one starts;
     driving the same turn rate on a wide arc is progress."""
-    config = ArbiterConfig(loop_frames=150)  # 15 rad turned in the window > 4 pi
+    config = ArbiterConfig(loop_frames=150, retries=0)  # 15 rad turned in the window > 4 pi
     mission = [
         TripletBehavior("loop", ("corridor",), lambda: [Circling()], None),
         TripletBehavior("next", ("corridor",), lambda: [Scripted(frames=3)], None),

@@ -76,7 +76,9 @@ def _dead_end(config: ArbiterConfig, frames: int = 400):
 
 
 def test_a_stuck_stage_backs_up_along_its_path_once_then_fails():
-    arbiter, stage, xs, commands = _dead_end(ArbiterConfig(recoveries=1, retreat_distance=0.5))
+    arbiter, stage, xs, commands = _dead_end(
+        ArbiterConfig(recoveries=1, retreat_distance=0.5, retries=0)
+    )
     (result,) = arbiter.results
     assert result.status == "failed" and "stuck" in result.message
     back = [k for k, c in enumerate(commands) if c.v < 0]
@@ -85,9 +87,26 @@ def test_a_stuck_stage_backs_up_along_its_path_once_then_fails():
     assert 0.4 <= xs[back[-1] + 1] <= 0.6  # backed up about 0.5 m along the way it came
     assert stage.resets == 2  # and the stage started again from there
     # without recoveries it fails at the first stuck, never reversing
-    arbiter0, stage0, _, commands0 = _dead_end(ArbiterConfig(recoveries=0))
+    arbiter0, stage0, _, commands0 = _dead_end(ArbiterConfig(recoveries=0, retries=0))
     assert arbiter0.results[0].status == "failed" and all(c.v >= 0 for c in commands0)
     assert stage0.resets == 1 and arbiter0.results[0].frames < result.frames
+
+
+def test_a_behavior_stuck_after_its_recoveries_is_retried_after_backing_up_again():
+    arbiter, stage, xs, commands = _dead_end(
+        ArbiterConfig(recoveries=1, retreat_distance=0.5, retries=1), frames=800
+    )
+    (result,) = arbiter.results
+    assert result.status == "failed" and "stuck" in result.message
+    assert len(result.retried) == 1 and "stuck" in result.retried[0]
+    once, once_stage, _, once_commands = _dead_end(
+        ArbiterConfig(recoveries=1, retreat_distance=0.5, retries=0)
+    )
+    # the retry starts the stage afresh, backs up, and starts it again from there
+    assert stage.resets == once_stage.resets + 2
+    assert result.frames > once.results[0].frames
+    k = len(once_commands) - 1  # where the run without retries ended, failed
+    assert any(c.v < 0 for c in commands[k : k + 20])  # where this run backs up instead
 
 
 def test_retreat_gives_up_after_max_frames():
