@@ -359,6 +359,8 @@ def _run_runs(args: argparse.Namespace) -> int:
         value = "n/a" if row["value"] is None else f"{row['value']:.3f}"
         mark = "?" if row["met"] is None else ("ok" if row["met"] else "MISSED")
         print(f"  {name:34s} {value:>8s}  target {row['target']:8s} {mark}")
+    f = summary["figures"]
+    print(f"  behaviors retried {f['behaviors_retried']:.0f}, of them succeeded {f['behaviors_succeeded_on_retry']:.0f}")
     if args.json is not None:
         atomic_write_text(args.json, json.dumps(summary, indent=2) + "\n")
     return 0

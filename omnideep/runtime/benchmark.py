@@ -41,8 +41,13 @@ def summarise(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     if not runs:
         raise ValueError("no runs to summarise")
     kid = [r["loc_kidnapped"] for r in runs if r.get("loc_kidnapped")]
+    # Behaviors tried again after a failed attempt (ArbiterConfig.retries), and of those the
+    # ones that then succeeded: what the retry adds to mission_success.
+    retried = [b for r in runs for b in r.get("behaviors", []) if b.get("retried")]
     figures: dict[str, float | None] = {
         "mission_success": float(np.mean([r["mission_success"] for r in runs])),
+        "behaviors_retried": float(len(retried)),
+        "behaviors_succeeded_on_retry": float(sum(bool(b["success"]) for b in retried)),
         "collisions": float(np.sum([r["collisions"] for r in runs])),
         "map_iou": float(np.mean([r["map_iou"] for r in runs])),
         "laser_map_iou": float(np.mean([r["laser_map_iou"] for r in runs])),

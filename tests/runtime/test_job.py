@@ -132,7 +132,11 @@ def test_summary_compares_each_figure_with_its_target():
                 "semantic_map_accuracy": 0.7, "loc_converged_after_m": loc, "loc_rmse_m": 0.1,
                 "loc_kidnapped": kid, "loop_hz": 12.0, "mcl_update_ms": {"median": 8.0}}
 
-    s = summarise([run(1.0, 3.0), run(0.5, None, {"recovered": True}), run(1.0, 7.0, {"recovered": False})])
+    runs = [run(1.0, 3.0), run(0.5, None, {"recovered": True}), run(1.0, 7.0, {"recovered": False})]
+    runs[1]["behaviors"] = [{"success": True, "retried": ["stuck"]}, {"success": False, "retried": ["lost"]},
+                            {"success": False, "retried": []}]
+    s = summarise(runs)
+    assert s["figures"]["behaviors_retried"] == 2 and s["figures"]["behaviors_succeeded_on_retry"] == 1
     assert s["buildings"] == 3 and s["kidnap_trials"] == 2
     assert s["figures"]["mission_success"] == pytest.approx(2.5 / 3)
     assert s["figures"]["loc_converged_within_5m_fraction"] == pytest.approx(1 / 3)
@@ -198,3 +202,25 @@ def test_localisation_start_lies_where_the_map_is_known():
 def test_repository_faults_config_loads(repo_root):
     config = load_run_config(repo_root / "configs" / "run" / "faults.yaml")
     assert config.faults["person_at_frame"] >= 0 and config.faults["close_door_at_frame"] >= 0
+
+
+def test_bench_run_command_writes_the_summary_with_the_retry_counts(tmp_path, capsys):
+    import json
+
+    from omnideep.cli import main
+
+    config = tmp_path / "tiny.yaml"
+    config.write_text(yaml.safe_dump({
+        "building": {"corridor_length": [7.0, 8.5], "room_width": [3.2, 4.0], "room_depth": [3.2, 4.0],
+                     "second_side_prob": 0.0, "junction_prob": 0.0, "hall_prob": 0.0},
+        "mission": "follow the corridor until the end", "max_steps": 30, "localisation_steps": 0,
+        "particles": 200,
+    }))
+    out = tmp_path / "summary.json"
+    code = main(["bench", "run", "--config", str(config), "--buildings", "1", "--first-seed", "3",
+                 "--perception", "groundtruth", "--out", str(tmp_path / "runs"), "--json", str(out)])
+    assert code == 0
+    summary = json.loads(out.read_text())
+    assert summary["buildings"] == 1 and summary["runs"][0]["building_seed"] == 3
+    assert summary["figures"]["behaviors_retried"] >= 0
+    assert "behaviors retried" in capsys.readouterr().out
