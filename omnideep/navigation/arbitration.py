@@ -64,12 +64,7 @@ from omnideep.navigation.command import (
     odometry_held,
     saturate,
 )
-from omnideep.navigation.footprint import (
-    ObstacleMemory,
-    grid_obstacles,
-    guard_command,
-    sonar_echoes,
-)
+from omnideep.navigation.footprint import grid_obstacles, guard_command, sonar_echoes
 from omnideep.navigation.perception import FreeSpaceMemory, Percept
 from omnideep.navigation.recovery import PathHistory, Retreat, RetreatConfig
 from omnideep.navigation.safety import SafetyConfig, SafetySupervisor
@@ -147,9 +142,6 @@ class ArbiterConfig:
             approaches (:mod:`omnideep.navigation.footprint`), metres; None turns it off.
         footprint_horizon: how far ahead the guard predicts a command, seconds (one frame
             at the loop's 5 Hz).
-        footprint_memory: the guard also checks the near obstacle points of this many
-            frames, carried by odometry (:class:`omnideep.navigation.footprint.ObstacleMemory`;
-            1: this frame's only).
         radius: the robot's footprint radius, metres.
         tug_turns: a stage and obstacle avoidance turning the robot in place against each
             other this many times in a row (:class:`TugOfWar`) hand the robot to obstacle
@@ -191,7 +183,6 @@ class ArbiterConfig:
     look_turn_rate: float = 0.8
     footprint_margin: float | None = 0.08
     footprint_horizon: float = 0.2
-    footprint_memory: int = 15
     radius: float = PIONEER_RADIUS
     tug_turns: int = 4
     commit_frames: int = 20
@@ -219,7 +210,6 @@ class ArbiterConfig:
                 "look_turn_rate": self.look_turn_rate > 0,
                 "footprint_margin": self.footprint_margin is None or self.footprint_margin >= 0,
                 "footprint_horizon": self.footprint_horizon > 0,
-                "footprint_memory": self.footprint_memory >= 1,
                 "radius": self.radius > 0,
                 "tug_turns": self.tug_turns >= 0,
                 "commit_frames": self.commit_frames >= 1,
@@ -558,7 +548,6 @@ class Arbiter:
         self._retried: list[str] = []  # why the running behavior's earlier attempts failed
         self.tug = TugOfWar(config.tug_turns) if config.tug_turns > 0 else None
         self._commit: tuple[int, np.ndarray] | None = None  # (frames left, where it began)
-        self.near = ObstacleMemory(config.footprint_memory)
 
     @property
     def finished(self) -> bool:
@@ -903,7 +892,6 @@ class Arbiter:
             if percept.sonar is not None:
                 echoes = sonar_echoes(percept.sonar, max_range=percept.sonar_max_range)
                 points = np.concatenate([points, echoes])
-            points = self.near.update(points, percept.odometry)
             command, why = guard_command(
                 points,
                 command,

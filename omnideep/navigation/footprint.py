@@ -11,9 +11,7 @@ it is approaching:
 
 1. **obstacles**: the bird's-eye grid's obstacle cells (:func:`grid_obstacles`) and the sonar
    ring's near echoes (:func:`sonar_echoes`; the Pioneer's 16 sonars cover the sides the
-   laser and the camera miss), with those near points of the last few frames
-   (:class:`ObstacleMemory`, carried by odometry: a post the robot turned beside leaves the
-   camera's view and the laser's, and a sonar can miss it at a glancing angle);
+   laser and the camera miss);
 2. **predict**: the unicycle pose after ``horizon`` seconds at ``(v, w)``;
 3. **check**: a point that ends nearer than ``radius + margin`` to the predicted centre
    *and* nearer than it is now encroaches (points the robot moves away from never block it;
@@ -36,7 +34,6 @@ in the thesis, whose robot had bumpers.
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
@@ -44,7 +41,7 @@ from omnideep.navigation.command import Command
 from omnideep.navigation.perception import birdseye_xy
 from omnideep.sim.sonar import SONAR_RING
 
-__all__ = ["grid_obstacles", "sonar_echoes", "ObstacleMemory", "encroached", "guard_command"]
+__all__ = ["grid_obstacles", "sonar_echoes", "encroached", "guard_command"]
 
 
 def _after(v: float, w: float, horizon: float) -> tuple[float, float]:
@@ -96,43 +93,6 @@ def sonar_echoes(ranges: np.ndarray, *, max_range: float, within: float = 1.0) -
     ring = SONAR_RING[keep]
     a = np.radians(ring[:, 2])
     return ring[:, :2] + r[keep, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
-
-
-class ObstacleMemory:
-    """The guard's obstacle points near the robot over the last ``frames`` frames.
-
-    Each frame's points within ``within`` of the robot are kept in the odometry frame and
-    handed back, with the frame's own, in the robot frame of the latest odometry. A door post
-    the robot turns beside leaves the camera's view (into the blind disc) and the laser's
-    (behind its 180 degrees), and a sonar reading can glance off it (tuning building 20048:
-    the post at -78 deg, 0.27 m from the centre, heard by no sonar, in no grid cell, two
-    frames after the guard had turned the robot away from it).
-
-    Args:
-        frames: frames remembered (this one included).
-        within: points farther from the robot than this when seen are not kept, metres.
-    """
-
-    def __init__(self, frames: int, within: float = 0.6) -> None:
-        if frames < 1 or within <= 0:
-            raise ValueError(f"ObstacleMemory needs frames >= 1 and within > 0, got {frames}, {within}")
-        self.frames = frames
-        self.within = within
-        self._seen: deque[np.ndarray] = deque(maxlen=frames)  # (N, 2) odom-frame points
-
-    def reset(self) -> None:
-        self._seen.clear()
-
-    def update(self, points: np.ndarray, odometry: np.ndarray) -> np.ndarray:
-        """Remember this frame's ``(N, 2)`` robot-frame ``points`` seen at ``odometry``
-        ``(x, y, yaw)``; return every remembered point, ``(M, 2)`` in this robot frame."""
-        pts = np.asarray(points, np.float64).reshape(-1, 2)
-        x, y, yaw = (float(a) for a in np.asarray(odometry, np.float64))
-        c, s = math.cos(yaw), math.sin(yaw)
-        near = pts[np.hypot(pts[:, 0], pts[:, 1]) <= self.within]
-        self._seen.append(near @ np.array([[c, s], [-s, c]]) + (x, y))
-        rel = np.concatenate(self._seen) - (x, y)
-        return rel @ np.array([[c, -s], [s, c]])
 
 
 def encroached(

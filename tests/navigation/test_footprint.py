@@ -13,13 +13,7 @@ from test_arbitration import frame
 from omnideep.navigation.arbitration import Arbiter, ArbiterConfig, TripletBehavior
 from omnideep.navigation.behavior import StageOutput
 from omnideep.navigation.command import Command
-from omnideep.navigation.footprint import (
-    ObstacleMemory,
-    encroached,
-    grid_obstacles,
-    guard_command,
-    sonar_echoes,
-)
+from omnideep.navigation.footprint import encroached, grid_obstacles, guard_command, sonar_echoes
 from omnideep.navigation.perception import Percept, birdseye_xy
 from omnideep.sim.sonar import SONAR_RING
 
@@ -153,37 +147,3 @@ def test_the_arbiter_hears_the_sonar_in_the_percept():
     assert heard == Command(0.0, 0.8) and "footprint guard" in report.message
     with pytest.raises(ValueError, match=r"Percept.sonar must have shape \(16\), got \(15,\)"):
         dataclasses.replace(seen, sonar=np.ones(15))
-
-
-def test_obstacle_memory_carries_near_points_by_odometry_for_its_frames():
-    memory = ObstacleMemory(frames=3, within=0.6)
-    seen = memory.update(np.array([[0.3, 0.0], [2.0, 0.0]]), np.array([1.0, 2.0, 0.0]))
-    np.testing.assert_allclose(seen, [[0.3, 0.0]])  # the far point is not kept
-    # turned 90 deg left on the spot: the point ahead is now on the right
-    seen = memory.update(np.zeros((0, 2)), np.array([1.0, 2.0, math.pi / 2]))
-    np.testing.assert_allclose(seen, [[0.0, -0.3]], atol=1e-12)
-    # driven 0.1 m along the new heading (+y in odom): the point falls behind
-    seen = memory.update(np.zeros((0, 2)), np.array([1.0, 2.1, math.pi / 2]))
-    np.testing.assert_allclose(seen, [[-0.1, -0.3]], atol=1e-12)
-    # three frames later it is forgotten
-    assert len(memory.update(np.zeros((0, 2)), np.array([1.0, 2.1, math.pi / 2]))) == 0
-    with pytest.raises(ValueError, match="frames >= 1"):
-        ObstacleMemory(frames=0)
-
-
-def test_the_arbiter_remembers_a_post_that_left_the_view():
-    """A post seen beside the robot, then gone from the grid (the blind disc) and unheard once
-    the robot has turned a little: the remembered point still refuses the forward step
-    towards it; with this frame's points only, the step passes."""
-    behavior = TripletBehavior("turn", ("corridor",), lambda: [TurnRight()], None)
-    second = {}
-    for frames in (1, 15):
-        arbiter = Arbiter(
-            [behavior], ArbiterConfig(look_frames=0, memory=False, footprint_memory=frames)
-        )
-        first, _ = arbiter.step(frame(0.0, odom=(0.0, 0.0, 0.0), free=post(-80.0, 0.30)))
-        assert first == Command(0.0, 0.8)  # the guard turns the robot away from the post
-        turned = frame(0.2, odom=(0.0, 0.0, 0.16), free=np.ones(SIZE, np.float32))
-        second[frames], _ = arbiter.step(turned)
-    assert second[1] == Command(0.25, -0.8)
-    assert second[15] == Command(0.0, 0.8)
