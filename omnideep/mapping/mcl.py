@@ -110,11 +110,11 @@ class MCLConfig:
     occupied_threshold: float = 0.65
     free_threshold: float = 0.35
     sharpness: float = 6.0
-    map_blur: float = 0.2
+    map_blur: float = 0.1
     outside_free_weight: float = 0.05
     map_free_threshold: float = 0.35
-    update_min_distance: float = 0.1
-    update_min_angle: float = 0.3
+    update_min_distance: float = 0.05
+    update_min_angle: float = 0.15
     resample_threshold: float = 0.5
     jitter_xy: float = 0.02
     jitter_yaw: float = 0.01
