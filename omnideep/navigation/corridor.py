@@ -238,6 +238,11 @@ class CorridorFollowing:
         turn_tolerance: when the robot heads farther than ``align_tolerance`` and the free
             space's axis farther than this from the direction of travel, the robot turns in
             place towards the direction first, radians.
+        room_frames: the stage fails ("left the corridor") once the place recogniser has
+            said room for this many frames in a row: the free space drew the robot through
+            an open doorway, and centering on a room's free space leads nowhere (tuning
+            building 20062 with ground-truth perception: 1000 frames round a room, then a
+            table top); None: never.
     """
 
     name = "corridor following"
@@ -251,7 +256,12 @@ class CorridorFollowing:
         end_distance: float | None = None,
         memory: CorridorMemory | None = None,
         turn_tolerance: float = math.radians(45.0),
+        room_frames: int | None = None,
     ) -> None:
+        if room_frames is not None and room_frames < 1:
+            raise ValueError(f"CorridorFollowing.room_frames must be >= 1 or None, got {room_frames}")
+        self.room_frames = room_frames
+        self._in_room = 0
         self.stop = stop
         self.memory = memory
         self.turn_tolerance = turn_tolerance
@@ -274,6 +284,7 @@ class CorridorFollowing:
         self._axis = None
         self._axis_streak = 0
         self._aligned = False
+        self._in_room = 0
 
     def step(self, percept: Percept) -> StageOutput:
         """The centering command, or done once the stop condition holds.
@@ -285,6 +296,15 @@ class CorridorFollowing:
         """
         if percept.free is None:
             return StageOutput(Command(0.0, 0.0), message="corridor following: no free space")
+        if self.room_frames is not None and percept.place is not None:
+            self._in_room = self._in_room + 1 if percept.place_name == "room" else 0
+            if self._in_room >= self.room_frames:
+                return StageOutput(
+                    Command(0.0, 0.0),
+                    done=True,
+                    failed=True,
+                    message=f"corridor following: left the corridor (a room for {self._in_room} frames)",
+                )
         if isinstance(self.stop, UntilDoor) and self._axis is not None:
             yaw = float(np.asarray(percept.odometry)[2])
             self.stop.axis = math.remainder(self._axis - yaw, 2 * math.pi)

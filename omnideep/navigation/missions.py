@@ -179,6 +179,9 @@ class NavigationConfig:
             backs out until the recogniser reports one for this many frames
             (:class:`BackIntoPlace`).
         back_distance: how far that back-out reverses at most, metres.
+        room_frames: corridor following that looks for a door fails once the recogniser has
+            said room for this many frames in a row (it left the corridor,
+            :class:`omnideep.navigation.corridor.CorridorFollowing`).
         doorway_aperture: the back-out also runs while a door sighting subtends this much
             (the robot stands in its doorway; :class:`BackIntoPlace`), radians; None: never.
         out_beyond: "get out of the room" stops this far beyond the door line, metres:
@@ -201,6 +204,7 @@ class NavigationConfig:
     open_space_frames: int = 5
     leave_frames: int = 5
     back_distance: float = 1.2
+    room_frames: int = 25
     doorway_aperture: float | None = math.radians(75.0)
     advance_frames: int = 3
     advance_distance: float = 1.5
@@ -217,6 +221,7 @@ class NavigationConfig:
                 "open_space_frames": self.open_space_frames >= 1,
                 "leave_frames": self.leave_frames >= 1,
                 "back_distance": self.back_distance > 0,
+                "room_frames": self.room_frames >= 1,
                 "doorway_aperture": self.doorway_aperture is None
                 or 0 < self.doorway_aperture < 2 * math.pi,
                 "advance_frames": self.advance_frames >= 1,
@@ -494,6 +499,7 @@ def build_behavior(
                     c.limits,
                     end_distance=c.end_distance,
                     memory=corridor_memory,
+                    room_frames=c.room_frames,
                 )
             ],
             ("corridor", "doorway"),
@@ -520,6 +526,7 @@ def build_behavior(
                         c.limits,
                         end_distance=c.end_distance,
                         memory=corridor_memory,
+                        room_frames=c.room_frames,
                     )
                 )
                 out.append(_DoorAfter(until, c.door, c.limits, memory))

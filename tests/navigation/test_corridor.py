@@ -83,3 +83,27 @@ def test_stage_stops_at_the_corridor_end(corridor):
     assert 20.0 - 0.2 - pose[0] == pytest.approx(
         1.2, abs=0.15
     )  # the end wall's face is at x = 19.8
+
+
+def test_stage_fails_once_the_recogniser_has_said_room_long_enough():
+    from omnideep.classes import PLACE
+    from omnideep.navigation.perception import Percept
+
+    def seen(k: int, place: str) -> Percept:
+        p = np.full(len(PLACE), 0.05)
+        p[PLACE.index(place)] = 0.85
+        return Percept(time=0.2 * k, odometry=np.array([0.07 * k, 0.0, 0.0]), free=strip(0.0, 0.0), place=p)
+
+    stage = CorridorFollowing(room_frames=5)
+    stage.reset()
+    places = ["corridor"] * 3 + ["room"] * 4 + ["corridor"] + ["room"] * 5
+    outs = [stage.step(seen(k, place)) for k, place in enumerate(places)]
+    assert not any(o.done for o in outs[:-1])  # 4 room frames, then a corridor frame: no streak
+    assert outs[-1].done and outs[-1].failed and "left the corridor" in outs[-1].message
+    stage.reset()  # a fresh start counts afresh
+    assert not stage.step(seen(0, "room")).done
+    never = CorridorFollowing()
+    never.reset()
+    assert not any(never.step(seen(k, "room")).done for k in range(30))
+    with pytest.raises(ValueError, match="room_frames"):
+        CorridorFollowing(room_frames=0)
