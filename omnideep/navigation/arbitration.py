@@ -589,16 +589,21 @@ class Arbiter:
         self._retried.clear()
         self._stages = None
         self._stage = self._frames = self._verify = self._recoveries = 0
-        self._end_look()
-        self.avoidance.reset()
-        self.progress.reset()
-        self.retreat.cancel()
-        self._untug()
+        self._drop_manoeuvres()
         self.index = (
             len(self.mission)
             if status != "succeeded" and self.config.abort_on_failure
             else self.index + 1
         )
+
+    def _drop_manoeuvres(self) -> None:
+        """Forget the running attempt's look around, avoidance manoeuvre, progress window,
+        retreat and tug of war (a behavior that ends, or starts again)."""
+        self._end_look()
+        self.avoidance.reset()
+        self.progress.reset()
+        self.retreat.cancel()
+        self._untug()
 
     def _end_look(self) -> None:
         self._look.clear()
@@ -739,13 +744,12 @@ class Arbiter:
                 return self._report(percept, "succeeded", message, STOP)
             message = f"{behavior.name!r} ended in {end or 'an unknown place'}, commanded {' or '.join(behavior.end)}"
             if behavior.start is None or end not in behavior.start or end == "doorway":
-                # Progress the stages cannot take up again (ArbiterConfig.retries): no retry.
-                self._end("failed", message, end)
-                return self._report(percept, "failed", message, STOP)
-            restart = max(
-                (i for i, s in enumerate(self._stages) if getattr(s, "retry_from", True)),
-                default=len(self._stages) - 1,
-            )
+                restart = None  # progress the stages cannot take up again: no retry
+            else:
+                restart = max(
+                    (i for i, s in enumerate(self._stages) if getattr(s, "retry_from", True)),
+                    default=len(self._stages) - 1,
+                )
             return self._failed(percept, message, restart, back_up=False, end_place=end)
         # Step 3: the stage, with obstacle avoidance above it (unless the behavior loops).
         stage = self._stages[self._stage]
@@ -819,16 +823,16 @@ class Arbiter:
         self,
         percept: Percept,
         message: str,
-        restart: int,
+        restart: int | None,
         *,
         back_up: bool = True,
         end_place: str | None = None,
     ) -> tuple[Command, Report]:
         """A failure of the running behavior: it tries again from stage ``restart`` (after
         backing up, with ``back_up``) while it has retries left (``ArbiterConfig.retries``),
-        else it ends failed."""
+        else (or with ``restart`` None: not to be retried) it ends failed."""
         assert self._stages is not None
-        if len(self._retried) >= self.config.retries:
+        if restart is None or len(self._retried) >= self.config.retries:
             self._end("failed", message, end_place)
             return self._report(percept, "failed", message, STOP)
         self._retried.append(message)
@@ -836,11 +840,7 @@ class Arbiter:
         for s in self._stages[restart:]:
             s.reset()
         self._verify = 0
-        self._end_look()
-        self.avoidance.reset()
-        self.progress.reset()
-        self.retreat.cancel()
-        self._untug()
+        self._drop_manoeuvres()
         attempt = f"{message}; trying again ({len(self._retried) + 1} of {self.config.retries + 1})"
         if back_up and self.retreat.start(self.path.points, percept.odometry):
             back = self.retreat.step(percept.odometry, percept.time)
@@ -885,7 +885,9 @@ class Arbiter:
     ) -> tuple[Command, Report]:
         """Step 3's last check: the footprint guard on the command (module docstring)."""
         margin = self.config.footprint_margin
-        if margin is not None and percept.free is not None:
+        # Only forward commands are guarded (guard_command): the obstacle points are not
+        # gathered for the others, on this per-frame path.
+        if margin is not None and percept.free is not None and command.v > 0.0:
             points = grid_obstacles(
                 percept.free, percept.resolution, self.avoidance.config.free_threshold
             )
