@@ -45,7 +45,7 @@ from omnideep.config import check_fields, config_from_dict
 from omnideep.navigation.behavior import StageOutput
 from omnideep.navigation.command import DEFAULT_LIMITS, Command, RobotLimits, saturate
 from omnideep.navigation.perception import Percept, birdseye_xy
-from omnideep.navigation.stops import StopCondition, UntilDoor, free_run_ahead
+from omnideep.navigation.stops import StopCondition, UntilDoor, UntilPlace, free_run_ahead
 
 __all__ = [
     "CorridorConfig",
@@ -261,7 +261,8 @@ class CorridorFollowing:
         if room_frames is not None and room_frames < 1:
             raise ValueError(f"CorridorFollowing.room_frames must be >= 1 or None, got {room_frames}")
         self.room_frames = room_frames
-        self._in_room = 0
+        # the streak of "room" answers (the stop condition's count, used as a failure here)
+        self._room = None if room_frames is None else UntilPlace("room", room_frames)
         self.stop = stop
         self.memory = memory
         self.turn_tolerance = turn_tolerance
@@ -284,7 +285,8 @@ class CorridorFollowing:
         self._axis = None
         self._axis_streak = 0
         self._aligned = False
-        self._in_room = 0
+        if self._room is not None:
+            self._room.reset()
 
     def step(self, percept: Percept) -> StageOutput:
         """The centering command, or done once the stop condition holds.
@@ -296,15 +298,13 @@ class CorridorFollowing:
         """
         if percept.free is None:
             return StageOutput(Command(0.0, 0.0), message="corridor following: no free space")
-        if self.room_frames is not None and percept.place is not None:
-            self._in_room = self._in_room + 1 if percept.place_name == "room" else 0
-            if self._in_room >= self.room_frames:
-                return StageOutput(
-                    Command(0.0, 0.0),
-                    done=True,
-                    failed=True,
-                    message=f"corridor following: left the corridor (a room for {self._in_room} frames)",
-                )
+        if self._room is not None and percept.place is not None and self._room.update(percept):
+            return StageOutput(
+                Command(0.0, 0.0),
+                done=True,
+                failed=True,
+                message=f"corridor following: left the corridor (a room for {self.room_frames} frames)",
+            )
         if isinstance(self.stop, UntilDoor) and self._axis is not None:
             yaw = float(np.asarray(percept.odometry)[2])
             self.stop.axis = math.remainder(self._axis - yaw, 2 * math.pi)
