@@ -104,13 +104,19 @@ class World:
 
 
 def start_pose(building: Any, rng: np.random.Generator, place: str = "corridor") -> np.ndarray:
-    """A pose at one end of the building's longest run of ``place`` waypoints, facing along it.
+    """A pose at one end of the building's longest run of ``place`` waypoints, facing along
+    the corridor it stands in.
 
-    The corridor's axis is the principal axis of its waypoints; the robot starts at the
-    waypoint farthest along one direction of it and faces the other way.
+    The run's ends are its waypoints farthest along the principal axis of all its
+    waypoints; the robot starts at one of them (chosen by ``rng``). It faces along the long
+    side of the plan rectangle it stands in, towards that rectangle's centre: with a
+    branching (T or L shaped) run the principal axis is diagonal, and facing along it
+    pointed the robot at a doorway beside the corridor's end (tuning building 20085).
+    Without a plan rectangle of the ``place`` there, it faces along the principal axis.
     """
     wp = np.asarray(building.waypoints, np.float64)
-    pts = wp[wp[:, 2] == PLACE.index(place), :2]
+    kind = PLACE.index(place)
+    pts = wp[wp[:, 2] == kind, :2]
     if len(pts) < 2:
         pts = wp[:, :2]
     centre = pts.mean(axis=0)
@@ -120,6 +126,14 @@ def start_pose(building: Any, rng: np.random.Generator, place: str = "corridor")
     sign = 1.0 if rng.random() < 0.5 else -1.0
     k = int(np.argmin(sign * along))
     heading = math.atan2(sign * axis[1], sign * axis[0])
+    region = int(building.region_at(pts[k][None])[0])
+    if region >= 0 and building.plan.regions[region].kind == kind:
+        r = building.plan.regions[region]
+        to_centre = np.array([(r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2]) - pts[k]
+        if r.width >= r.height:
+            heading = 0.0 if to_centre[0] >= 0 else math.pi
+        else:
+            heading = math.pi / 2 if to_centre[1] >= 0 else -math.pi / 2
     return np.array([pts[k, 0], pts[k, 1], heading])
 
 

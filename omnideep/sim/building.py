@@ -295,6 +295,18 @@ class Building:
         j, i, inside = self._cells(xy, "place_at")
         return np.where(inside, self.place_map[j, i], 255).astype(np.uint8)
 
+    def region_at(self, xy: np.ndarray) -> np.ndarray:
+        """Indices into ``plan.regions`` at world points.
+
+        Args:
+            xy: ``(N, 2)`` world metres.
+
+        Returns:
+            ``(N,)`` int64 region indices, -1 outside every region (walls, outside).
+        """
+        j, i, inside = self._cells(xy, "region_at")
+        return np.where(inside, self.region_map[j, i], -1).astype(np.int64)
+
     @property
     def clearance(self) -> np.ndarray:
         """``(rows, cols)`` float32 metres from each cell centre to the nearest non-free

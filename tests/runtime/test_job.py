@@ -115,6 +115,23 @@ def test_start_pose_is_free_and_faces_along_the_corridor():
     assert b.place_at(pose[None, :2])[0] == 1  # corridor
 
 
+@pytest.mark.parametrize("seed", [3, 11, 17])
+def test_start_pose_faces_down_a_branching_corridor(seed):
+    """Default-size buildings whose corridors branch (T or L shaped): the principal axis of
+    all corridor waypoints is diagonal there, and facing along it left under 2 m of corridor
+    ahead of these three; facing along the corridor the robot stands in leaves 4 m or more."""
+    import math
+
+    from omnideep.runtime.loop import start_pose
+    from omnideep.sim.building import generate_building
+
+    b = generate_building(BuildingConfig(), seed=seed, style="office")
+    x, y, heading = start_pose(b, np.random.default_rng(0))
+    d = np.arange(0.0, 4.0, 0.05)
+    places = b.place_at(np.array([x, y]) + d[:, None] * np.array([math.cos(heading), math.sin(heading)]))
+    assert (places == 1).all(), f"seed {seed}: the corridor ends {d[np.argmax(places != 1)]:.2f} m ahead"
+
+
 def test_odometry_spike_is_reported_and_the_robot_stops(tmp_path):
     from omnideep.runtime.job import run_job
 
