@@ -52,6 +52,7 @@ __all__ = [
     "FreeSpaceEllipse",
     "free_space_ellipse",
     "corridor_control",
+    "centering_command",
     "CorridorMemory",
     "CorridorFollowing",
 ]
@@ -207,10 +208,21 @@ def corridor_control(
         and abs(math.remainder(e.orientation - reference, 2 * math.pi)) > math.pi / 2
     ):
         e = dataclasses.replace(e, orientation=math.remainder(e.orientation + math.pi, 2 * math.pi))
-    ax, ay = e.lookahead_point(config.lookahead)
+    return centering_command(e, config, limits), e
+
+
+def centering_command(
+    ellipse: FreeSpaceEllipse,
+    config: CorridorConfig = CorridorConfig(),
+    limits: RobotLimits = DEFAULT_LIMITS,
+) -> Command:
+    """Eq. 7.6.7 on an ellipse: the look-ahead point ``A`` ``config.lookahead`` metres ahead
+    of the centroid along ``ellipse.orientation``, ``beta`` its bearing, ``alpha = beta -
+    varphi``, ``w = K_alpha alpha + K_beta beta`` at ``v = v0``."""
+    ax, ay = ellipse.lookahead_point(config.lookahead)
     beta = math.atan2(ay, ax)
-    alpha = beta - e.orientation
-    return saturate(config.v0, config.k_alpha * alpha + config.k_beta * beta, limits), e
+    alpha = beta - ellipse.orientation
+    return saturate(config.v0, config.k_alpha * alpha + config.k_beta * beta, limits)
 
 
 class CorridorMemory:
@@ -238,6 +250,17 @@ class CorridorFollowing:
         turn_tolerance: when the robot heads farther than ``align_tolerance`` and the free
             space's axis farther than this from the direction of travel, the robot turns in
             place towards the direction first, radians.
+        axis_gate: once the corridor's axis is known (fixed in the odom frame after the
+            robot has been lined up with the free space for a few frames), an ellipse whose
+            axis lies farther than this from it is not the corridor's: the free space seen
+            through a doorway or into a side corridor pulls it there. The stage then steers
+            along the known axis (the ellipse's centroid kept), or turns in place towards it
+            when the robot heads farther than ``align_tolerance`` from it, radians; None:
+            the ellipse is always followed. Corridors are straight in this world (each is
+            one rectangle of the floor plan), so the axis never needs to turn.
+        min_elongation: an ellipse with ``major < min_elongation * minor`` is round: its
+            axis is not taken as the corridor's direction (the stage steers along the known
+            axis, else the direction of travel, else straight on); 1 turns this off.
         room_frames: the stage fails ("left the corridor") once the place recogniser has
             said room for this many frames in a row: the free space drew the robot through
             an open doorway, and centering on a room's free space leads nowhere (tuning
@@ -257,7 +280,11 @@ class CorridorFollowing:
         memory: CorridorMemory | None = None,
         turn_tolerance: float = math.radians(45.0),
         room_frames: int | None = None,
+        axis_gate: float | None = math.radians(40.0),
+        min_elongation: float = 1.3,
     ) -> None:
+        if min_elongation < 1.0:
+            raise ValueError(f"CorridorFollowing.min_elongation must be >= 1, got {min_elongation}")
         if room_frames is not None and room_frames < 1:
             raise ValueError(f"CorridorFollowing.room_frames must be >= 1 or None, got {room_frames}")
         self.room_frames = room_frames
@@ -266,6 +293,8 @@ class CorridorFollowing:
         self.stop = stop
         self.memory = memory
         self.turn_tolerance = turn_tolerance
+        self.axis_gate = axis_gate
+        self.min_elongation = min_elongation
         self.end_distance = end_distance
         self.align_tolerance = align_tolerance
         self.config = config
@@ -333,6 +362,18 @@ class CorridorFollowing:
                 message="corridor following: too little free space",
             )
         command, self.ellipse = out
+        measured = self.ellipse.major >= self.min_elongation * self.ellipse.minor
+        hold = self._held_direction(yaw, reference, measured)
+        if hold is not None:
+            # The ellipse's axis says nothing of the corridor here: steer along the known
+            # axis, else the direction of travel (the heading on a first frame).
+            if abs(hold) > self.align_tolerance:
+                return StageOutput(
+                    saturate(0.0, self.config.k_beta * hold, self.limits),
+                    message="turning to the corridor's axis",
+                )
+            self.ellipse = dataclasses.replace(self.ellipse, orientation=hold)
+            command = centering_command(self.ellipse, self.config, self.limits)
         if (
             reference is not None
             and abs(reference) > self.align_tolerance
@@ -352,9 +393,12 @@ class CorridorFollowing:
         self._aligned = self._aligned or abs(self.ellipse.orientation) < self.align_tolerance
         if self._axis is None:
             # The corridor's axis, fixed in the odom frame once the robot has been well aligned
-            # for a few frames (near a corridor's end the free space skews the ellipse).
+            # with a measured (elongated) ellipse for a few frames (near a corridor's end the
+            # free space skews the ellipse).
             self._axis_streak = (
-                self._axis_streak + 1 if abs(self.ellipse.orientation) < self.axis_tolerance else 0
+                self._axis_streak + 1
+                if measured and hold is None and abs(self.ellipse.orientation) < self.axis_tolerance
+                else 0
             )
             if self._axis_streak >= 5:
                 self._axis = self._direction
@@ -375,3 +419,33 @@ class CorridorFollowing:
                     message=f"the corridor ended ({run:.2f} m ahead) before {what}",
                 )
         return StageOutput(command, message="following the corridor")
+
+    def _held_direction(self, yaw: float, reference: float | None, measured: bool) -> float | None:
+        """The direction to steer along instead of the ellipse's axis, robot frame, radians;
+        None to follow the ellipse.
+
+        * the ellipse is round (``measured`` False: ``major < min_elongation * minor``, the
+          free space at a corridor's end, a junction or a hall): its axis is noise, and
+          following it turned the direction of travel by 120 degrees in 40 frames (tuning
+          building 20069, into a room). The known axis, else the direction of travel, else
+          (first frame) straight on;
+        * the corridor's axis is known and the ellipse lies more than ``axis_gate`` off it:
+          the known axis.
+        """
+        along = None
+        if self._axis is not None:
+            along = math.remainder(self._axis - yaw, 2 * math.pi)
+            if reference is not None and abs(math.remainder(along - reference, 2 * math.pi)) > math.pi / 2:
+                along = math.remainder(along + math.pi, 2 * math.pi)
+        if not measured:
+            if along is not None:
+                return along
+            return 0.0 if reference is None else reference
+        assert self.ellipse is not None
+        if (
+            along is not None
+            and self.axis_gate is not None
+            and abs(math.remainder(self.ellipse.orientation - along, 2 * math.pi)) > self.axis_gate
+        ):
+            return along
+        return None

@@ -107,3 +107,55 @@ def test_stage_fails_once_the_recogniser_has_said_room_long_enough():
     assert not any(never.step(seen(k, "room")).done for k in range(30))
     with pytest.raises(ValueError, match="room_frames"):
         CorridorFollowing(room_frames=0)
+
+
+def _oval(angle: float, ratio: float, size=(120, 120), res=0.05) -> np.ndarray:
+    """Free space: an oval of semi-axes 1.2 * ratio and 1.2 m whose long axis points ``angle``."""
+    x, y = birdseye_xy(size, res)
+    u = math.cos(angle) * x + math.sin(angle) * y
+    v = -math.sin(angle) * x + math.cos(angle) * y
+    return ((u / (1.2 * ratio)) ** 2 + (v / 1.2) ** 2 < 1.0).astype(np.float32)
+
+
+def _percept(free: np.ndarray, k: int = 0):
+    from omnideep.navigation.perception import Percept
+
+    return Percept(time=0.2 * k, odometry=np.zeros(3), free=free)
+
+
+def test_a_round_free_space_does_not_set_the_direction_of_travel():
+    # A corridor's end or a junction: the ellipse is nearly round (ratio 1.15) and its axis,
+    # 60 deg off the heading, is noise. The stage goes on straight ahead; with the gate off
+    # (min_elongation 1) it takes that axis.
+    free = _oval(math.radians(60.0), 1.15)
+    stage = CorridorFollowing(min_elongation=1.3)
+    stage.reset()
+    out = stage.step(_percept(free))
+    assert stage.ellipse.orientation == pytest.approx(0.0, abs=1e-9)
+    assert out.command.v > 0 and out.message == "following the corridor"
+    off = CorridorFollowing(min_elongation=1.0)
+    off.reset()
+    off.step(_percept(free))
+    assert off.ellipse.orientation == pytest.approx(math.radians(60.0), abs=0.05)
+    with pytest.raises(ValueError, match="min_elongation"):
+        CorridorFollowing(min_elongation=0.9)
+
+
+def test_the_known_axis_holds_against_free_space_through_a_doorway():
+    # Five frames lined up with a straight corridor fix its axis; then the free space seen
+    # through a doorway pulls the (elongated) ellipse 60 deg off it: the stage steers along
+    # the axis. Without the gate it follows the ellipse.
+    def run(axis_gate):
+        stage = CorridorFollowing(axis_gate=axis_gate)
+        stage.reset()
+        for k in range(6):
+            stage.step(_percept(strip(0.0, 0.0), k))
+        out = stage.step(_percept(_oval(math.radians(60.0), 2.0), 6))
+        return stage, out
+
+    held, out = run(math.radians(40.0))
+    assert held.ellipse.orientation == pytest.approx(0.0, abs=1e-9)
+    assert abs(out.command.w) < 0.2
+    followed, out = run(None)
+    assert followed.ellipse.orientation == pytest.approx(math.radians(60.0), abs=0.05)
+    assert out.command.w > 0.5
