@@ -25,7 +25,7 @@ from omnideep.classes import IGNORE
 from omnideep.data.manifest import read_manifest
 from omnideep.data.shards import read_shard
 from omnideep.frame import Frame
-from omnideep.labels.dataset import read_label_shard
+from omnideep.labels.dataset import label_sets, read_label_shard
 from omnideep.labels.labelset import LabelSet, freespace_from_semantic
 
 __all__ = ["LabelSource", "LABEL_SOURCES", "Targets", "LabelledDataset", "groundtruth_targets", "targets_from_labels"]
@@ -68,7 +68,7 @@ def targets_from_labels(labels: LabelSet, valid: np.ndarray) -> Targets:
     semantic = np.where(valid, labels.semantic, IGNORE).astype(np.uint8)
     layout = np.where(valid, labels.layout, IGNORE).astype(np.uint8)
     confidence = np.where(semantic != IGNORE, labels.confidence, 0.0).astype(np.float32)
-    return Targets(semantic, layout, freespace_from_semantic(semantic), confidence)
+    return Targets(semantic, layout, freespace_from_semantic(semantic, labels.overhang), confidence)
 
 
 class LabelledDataset:
@@ -164,10 +164,7 @@ class LabelledDataset:
                 f"{self.label_dir / Path(shard['file']).name}: {len(arrays['semantic'])} label frames "
                 f"for {len(frames)} data frames; relabel with `omnideep labels`"
             )
-        return [
-            (f, targets_from_labels(LabelSet(arrays["semantic"][k], arrays["layout"][k], arrays["confidence"][k]), f.omni_valid))
-            for k, f in enumerate(frames)
-        ]
+        return [(f, targets_from_labels(lab, f.omni_valid)) for f, lab in zip(frames, label_sets(arrays), strict=True)]
 
     def __iter__(self) -> Iterator[tuple[Frame, Targets]]:
         """Frames in recording order (sequence by sequence), with their targets."""

@@ -5,7 +5,8 @@ Layout, beside a dataset folder ``DIR`` (``omnideep generate``)::
     OUT/manifest.json            source, label config, dataset checksum, per-shard entries
     OUT/shard-00003.npz          labels of DIR/shards/shard-00003.npz, frame for frame:
                                  semantic (N, H, W) uint8, layout (N, H, W) uint8,
-                                 confidence (N, H, W) uint8 (confidence x 255, rounded)
+                                 confidence (N, H, W) uint8 (confidence x 255, rounded),
+                                 overhang (N, H, W) uint8 0/1 where the labeller marks it
     OUT/shard-00003.json         its entry: sha256, the data shard's content digest, config digest
 
 ``OUT`` defaults to ``DIR/labels/<source>``. Label shards use the dataset's deterministic
@@ -35,7 +36,7 @@ from omnideep.frame import Frame
 from omnideep.io import atomic_write_bytes, atomic_write_text, sha256_file
 from omnideep.labels.labelset import LabelSet, freespace_from_semantic
 
-__all__ = ["SOURCES", "LabelRun", "label_dataset", "read_label_shard", "label_shard_path"]
+__all__ = ["SOURCES", "LabelRun", "label_dataset", "read_label_shard", "label_shard_path", "label_sets"]
 
 Source = Literal["rangecam", "omnidepth"]
 #: The depth sources a dataset can be labelled from.
@@ -55,14 +56,43 @@ def _entry_path(out: Path, index: int) -> Path:
 
 
 def read_label_shard(path: Path) -> dict[str, np.ndarray]:
-    """The arrays of a label shard: ``semantic``, ``layout`` (uint8) and ``confidence``
-    (float32 in ``[0, 1]``), each ``(N, H, W)``."""
+    """The arrays of a label shard: ``semantic``, ``layout`` (uint8), ``confidence``
+    (float32 in ``[0, 1]``) and, where the labeller marks it, ``overhang`` (bool), each
+    ``(N, H, W)``."""
     arrays, _ = read_npz(Path(path))
     for name in ("semantic", "layout", "confidence"):
         if name not in arrays:
             raise ValueError(f"{path}: label shard has no {name!r} entry")
     arrays["confidence"] = arrays["confidence"].astype(np.float32) / 255.0
+    if "overhang" in arrays:
+        arrays["overhang"] = arrays["overhang"] > 0
     return arrays
+
+
+def label_sets(arrays: dict[str, np.ndarray]) -> list[LabelSet]:
+    """The :class:`LabelSet` of each frame of :func:`read_label_shard`'s arrays."""
+    overhang = arrays.get("overhang")
+    return [
+        LabelSet(
+            arrays["semantic"][k], arrays["layout"][k], arrays["confidence"][k],
+            None if overhang is None else overhang[k],
+        )
+        for k in range(len(arrays["semantic"]))
+    ]
+
+
+def _encode_label_shard(labels: list[LabelSet]) -> tuple[bytes, str]:
+    arrays = {
+        "semantic": np.stack([x.semantic for x in labels]),
+        "layout": np.stack([x.layout for x in labels]),
+        "confidence": np.stack([np.round(np.clip(x.confidence, 0, 1) * 255).astype(np.uint8) for x in labels]),
+    }
+    marked = {x.overhang is not None for x in labels}
+    if marked == {True}:
+        arrays["overhang"] = np.stack([x.overhang for x in labels]).astype(np.uint8)
+    elif len(marked) > 1:
+        raise ValueError("labels of one shard must all mark the overhang or none")
+    return encode_npz(arrays)
 
 
 def _labeller(
@@ -95,6 +125,48 @@ def _labeller(
     raise ValueError(f"unknown label source {source!r} (known: {list(SOURCES)})")
 
 
+def _groundtruth_overhang(manifest: dict[str, Any]) -> Callable[[Frame, np.ndarray], np.ndarray]:
+    """``(frame, gt_semantic) -> (H, W) bool``: the renderer's floor under its clutter, by the
+    overhang rule of the omni-depth labeller on exact ranges and exact classes (evaluation
+    only)."""
+    from omnideep.data.config import DatasetConfig
+    from omnideep.labels.omnidepth import OmniDepthConfig, range_points
+    from omnideep.labels.overhang import footprint_mask, obstacle_points
+
+    rig = DatasetConfig.from_dict(manifest["config"], source="manifest.json config").rig
+    c = OmniDepthConfig()
+    floor_id, vertical_id, clutter_id = (SEMANTIC.index(n) for n in ("floor", "vertical", "clutter"))
+
+    def truth(frame: Frame, gt_semantic: np.ndarray) -> np.ndarray:
+        points, valid = range_points(frame.omni_range, rig.camera, rig.camera_height)
+        obstacle = obstacle_points(
+            points, valid & (gt_semantic == clutter_id), gt_semantic == floor_id, gt_semantic == vertical_id,
+            min_height=c.clutter_min_height_m, max_height=c.overhang_max_height_m, cell=c.overhang_cell_m or 0.05,
+        )
+        return footprint_mask(
+            points, valid & (gt_semantic == floor_id), obstacle,
+            cell=c.overhang_cell_m or 0.05, dilate_cells=c.overhang_dilate_cells,
+        )
+
+    return truth
+
+
+def _overhang_rates(counts: np.ndarray) -> dict[str, float | None]:
+    """Precision and recall of the overhang labels on floor pixels, and the share of floor
+    they mark, from ``counts[true, labelled]``."""
+    total = int(counts.sum())
+    if total == 0:
+        return {"floor_fraction": None, "precision": None, "recall": None}
+    tp = int(counts[1, 1])
+    labelled, true = int(counts[:, 1].sum()), int(counts[1, :].sum())
+    return {
+        "floor_fraction": labelled / total,
+        "true_floor_fraction": true / total,
+        "precision": tp / labelled if labelled else None,
+        "recall": tp / true if true else None,
+    }
+
+
 @dataclass
 class LabelRun:
     """What :func:`label_dataset` did, and the quality of the labels against ground truth."""
@@ -121,23 +193,11 @@ def _frames_with_labels(
                 and entry.get("data_content_sha256") == shard["content_sha256"]
                 and entry.get("sha256") == sha256_file(path)
             ):
-                arrays = read_label_shard(path)
-                labels = [
-                    LabelSet(arrays["semantic"][k], arrays["layout"][k], arrays["confidence"][k])
-                    for k in range(len(frames))
-                ]
+                labels = label_sets(read_label_shard(path))
                 run.skipped.append(index)
         if labels is None:
             labels = [label(f, index, k) for k, f in enumerate(frames)]
-            blob, content = encode_npz(
-                {
-                    "semantic": np.stack([x.semantic for x in labels]),
-                    "layout": np.stack([x.layout for x in labels]),
-                    "confidence": np.stack(
-                        [np.round(np.clip(x.confidence, 0, 1) * 255).astype(np.uint8) for x in labels]
-                    ),
-                }
-            )
+            blob, content = _encode_label_shard(labels)
             atomic_write_bytes(path, blob)
             entry = {
                 "index": index,
@@ -191,6 +251,7 @@ def label_dataset(
         raise ValueError(f"{data}: the dataset is incomplete (missing shards {manifest.get('missing_shards')})")
     out = Path(out) if out is not None else data / "labels" / source
     label, settings = _labeller(source, manifest, seed)
+    true_overhang = _groundtruth_overhang(manifest)
     shards = list(manifest["shards"])
     if first_shards is not None:
         if first_shards < 1:
@@ -203,12 +264,17 @@ def label_dataset(
     semantic_q = LabelQuality(LABEL_CLASSES)
     layout_q = LabelQuality(LAYOUT)
     free_counts = np.zeros((2, 2), np.int64)
+    overhang_counts = np.zeros((2, 2), np.int64)  # [true, labelled] on the labels' floor pixels
     for frame, lab in _frames_with_labels(data, out, shards, entry_digest, label, run, progress):
         valid = frame.omni_valid
         gt_sem = np.where(frame.omni_semantic < len(LABEL_CLASSES), frame.omni_semantic, IGNORE).astype(np.uint8)
         semantic_q.update(lab.semantic, gt_sem, valid)
         layout_q.update(lab.layout, frame.omni_layout, valid)
         free_counts += confusion(lab.freespace, freespace_from_semantic(gt_sem), 2, valid=valid)
+        if lab.overhang is not None:
+            floor = valid & (lab.semantic == SEMANTIC.index("floor"))
+            truth = true_overhang(frame, gt_sem)
+            np.add.at(overhang_counts, (truth[floor].astype(int), lab.overhang[floor].astype(int)), 1)
 
     run.report = {
         "format": FORMAT,
@@ -220,6 +286,7 @@ def label_dataset(
         "semantic": semantic_q.result(),
         "layout": layout_q.result(),
         "freespace": freespace_rates_from_confusion(free_counts),
+        "overhang": _overhang_rates(overhang_counts),
     }
     atomic_write_text(
         out / "manifest.json",

@@ -33,7 +33,11 @@ layout follow from geometry alone, in named steps:
    normal's dominant robot axis (:func:`omnideep.classes.layout_from_normals`).
    ``IGNORE`` everywhere else: invalid range, outside the camera's annulus, undefined or
    inconsistent normals, normals within ``ambiguous_deg`` beyond the vertical band, low
-   non-floor surfaces (creases), small isolated patches.
+   non-floor surfaces (creases), small isolated patches;
+6. **overhang**: floor pixels under a point the robot would touch (higher than
+   ``clutter_min_height_m``, no higher than ``overhang_max_height_m``, not floor, not wall
+   and not over a wall's foot: a table top, a plant's foliage) are marked in ``LabelSet.overhang``, so they are not free
+   (:mod:`omnideep.labels.overhang`; ``overhang_cell_m`` 0 turns it off).
 
 Only the range image and the rig are read, never the renderer's semantic ground truth.
 """
@@ -56,6 +60,7 @@ from omnideep.frame import Frame
 from omnideep.geometry.camera import CameraModel
 from omnideep.geometry.frames import annulus_rays
 from omnideep.labels.labelset import LabelSet
+from omnideep.labels.overhang import footprint_mask, obstacle_points
 
 __all__ = [
     "OmniDepthConfig",
@@ -96,6 +101,10 @@ class OmniDepthConfig:
         floor_height_m: floor points lie within this height of ``z = 0``, metres.
         floor_angle_deg: floor normals lie within this angle of ``+z``, degrees.
         vertical_angle_deg: vertical normals lie within this angle of the horizontal, degrees.
+        overhang_max_height_m: the robot's top: points up to this height over the floor make
+            it not free, metres (camera at 1.1 m plus its housing).
+        overhang_cell_m: grid cell of the overhang footprint, metres; 0 = no overhang labels.
+        overhang_dilate_cells: the footprint grows by this many cells.
     """
 
     noise_std_m: float = 0.01
@@ -114,6 +123,9 @@ class OmniDepthConfig:
     floor_height_m: float = 0.05
     floor_angle_deg: float = 15.0
     vertical_angle_deg: float = 15.0
+    overhang_max_height_m: float = 1.2
+    overhang_cell_m: float = 0.05
+    overhang_dilate_cells: int = 1
 
     def __post_init__(self) -> None:
         checks = {
@@ -133,6 +145,9 @@ class OmniDepthConfig:
             "floor_height_m": self.floor_height_m > 0,
             "floor_angle_deg": 0 < self.floor_angle_deg < 90,
             "vertical_angle_deg": 0 < self.vertical_angle_deg < 90,
+            "overhang_max_height_m": self.overhang_max_height_m > self.clutter_min_height_m,
+            "overhang_cell_m": self.overhang_cell_m >= 0,
+            "overhang_dilate_cells": self.overhang_dilate_cells >= 0,
         }
         check_fields(self, checks)
 
@@ -478,4 +493,14 @@ def omnidepth_labels(
     defined = semantic != IGNORE
     layout[~defined] = IGNORE
     confidence = np.where(defined, confidence, np.float32(0.0)).astype(np.float32)
-    return LabelSet(semantic=semantic, layout=layout, confidence=confidence)
+    overhang = None
+    if config.overhang_cell_m > 0:  # step 6, on the sensor's points (every valid pixel)
+        is_floor = semantic == _FLOOR
+        obstacle = obstacle_points(
+            points, valid, is_floor, semantic == _VERTICAL, min_height=config.clutter_min_height_m,
+            max_height=config.overhang_max_height_m, cell=config.overhang_cell_m,
+        )
+        overhang = footprint_mask(
+            points, is_floor, obstacle, cell=config.overhang_cell_m, dilate_cells=config.overhang_dilate_cells
+        )
+    return LabelSet(semantic=semantic, layout=layout, confidence=confidence, overhang=overhang)

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from omnideep.classes import IGNORE
+from omnideep.classes import IGNORE, SEMANTIC
 from omnideep.cli import main
 from omnideep.data.config import load_config
 from omnideep.data.generate import generate_dataset
@@ -59,6 +59,11 @@ def test_cli_writes_the_report_for_omnidepth(dataset, tmp_path, capsys):
     data = json.loads(report.read_text())
     assert data["source"] == "omnidepth"
     assert data["semantic"]["floor"]["coverage"] > 0.5  # a 360-degree depth sensor sees most of the floor
+    # the shard carries the overhang mask, on floor pixels only, and the report scores it
+    arrays = read_label_shard(label_shard_path(tmp_path / "od", 0))
+    assert arrays["overhang"].dtype == bool and arrays["overhang"].shape == arrays["semantic"].shape
+    assert not (arrays["overhang"] & (arrays["semantic"] != SEMANTIC.index("floor"))).any()
+    assert set(data["overhang"]) >= {"floor_fraction", "precision", "recall"}
 
 
 def test_an_unknown_source_is_an_error_naming_it(dataset):
