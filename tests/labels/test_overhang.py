@@ -10,7 +10,7 @@ import pytest
 from omnideep.classes import IGNORE, SEMANTIC
 from omnideep.geometry.frames import annulus_rays
 from omnideep.labels.omnidepth import OmniDepthConfig, omnidepth_labels, range_points
-from omnideep.labels.overhang import obstacle_points, footprint_mask
+from omnideep.labels.overhang import footprint_mask, obstacle_points
 from omnideep.sim.simulator import RigConfig
 
 RIG = RigConfig()
@@ -101,3 +101,19 @@ def test_label_set_rejects_an_overhang_of_another_shape():
             np.full((2, 2), IGNORE, np.uint8), np.full((2, 2), IGNORE, np.uint8), np.zeros((2, 2), np.float32),
             np.zeros((3, 3), bool),
         )
+
+
+def test_training_targets_take_the_overhang_from_the_label_shard(tmp_path):
+    from omnideep.data.labelled import targets_from_labels
+    from omnideep.labels.dataset import _encode_label_shard, label_sets, read_label_shard
+    from omnideep.labels.labelset import LabelSet
+
+    semantic = np.full((2, 3), FLOOR, np.uint8)
+    overhang = np.array([[False, True, False], [False, False, False]])
+    labels = LabelSet(semantic, np.zeros((2, 3), np.uint8), np.ones((2, 3), np.float32), overhang)
+    blob, _ = _encode_label_shard([labels])
+    (tmp_path / "s.npz").write_bytes(blob)
+    (back,) = label_sets(read_label_shard(tmp_path / "s.npz"))
+    targets = targets_from_labels(back, np.ones((2, 3), bool))
+    assert targets.freespace.tolist() == [[1, 0, 1], [1, 1, 1]]
+    assert (targets.semantic == FLOOR).all()
