@@ -24,7 +24,11 @@ One update of :class:`MonteCarloLocalizer` runs the particle filter's steps:
    degrees of the truth);
 4. ``estimate``: particles are binned in ``cluster_cell`` squares, 8-connected dense bins
    form clusters, and the pose is the weighted mean of the heaviest cluster (the thesis's
-   "cluster with the most particles").
+   "cluster with the most particles"). Once the estimate has converged, it follows its own
+   cluster (the one under the last estimate moved by the odometry) until another cluster
+   holds ``switch_ratio`` times its weight: an addition to the thesis, because a cluster
+   elsewhere that is heavier for a frame or two made the estimate jump metres and back
+   (``switch_ratio`` 1 is the thesis's rule).
 
 Steps 2-3 run once the robot has moved ``update_min_distance`` or turned
 ``update_min_angle`` since the last measurement (as ROS AMCL does).
@@ -102,6 +106,8 @@ class MCLConfig:
         converged_fraction: the estimate counts as converged when its cluster holds this
             fraction of the weight ...
         converged_spread: ... and its position std is below this, metres.
+        switch_ratio: once converged, the estimate stays with its cluster until another holds
+            this many times its weight (1: always the heaviest cluster).
     """
 
     num_particles: int = 1500
@@ -127,6 +133,7 @@ class MCLConfig:
     cluster_min_particles: float = 3.0
     converged_fraction: float = 0.8
     converged_spread: float = 0.3
+    switch_ratio: float = 2.0
 
     def __post_init__(self) -> None:
         check_fields(
@@ -154,6 +161,7 @@ class MCLConfig:
                 "cluster_min_particles": self.cluster_min_particles >= 0.0,
                 "converged_fraction": 0.0 < self.converged_fraction <= 1.0,
                 "converged_spread": self.converged_spread > 0.0,
+                "switch_ratio": self.switch_ratio >= 1.0,
             },
         )
 
@@ -389,13 +397,17 @@ def estimate(
     cluster_min_particles: float = 3.0,
     converged_fraction: float = 0.8,
     converged_spread: float = 0.3,
+    previous: np.ndarray | None = None,
+    switch_ratio: float = 1.0,
 ) -> PoseEstimate:
     """Step 4: the weighted mean pose of the heaviest particle cluster.
 
     Positions are binned in ``cluster_cell`` squares; bins holding at least
     ``cluster_min_particles / N`` of the weight (all bins if none does) form clusters of
     8-connected bins; the pose is the weighted mean of the heaviest cluster (circular mean
-    for the yaw), its ``fraction`` that cluster's share of the total weight.
+    for the yaw), its ``fraction`` that cluster's share of the total weight. With
+    ``previous``, the cluster under that position (or within one bin of it) is kept unless
+    the heaviest holds ``switch_ratio`` times its weight.
 
     Args:
         particles: ``(N, 3)`` poses.
@@ -403,6 +415,8 @@ def estimate(
         cluster_cell: side of the clustering bins, metres.
         cluster_min_particles: see :class:`MCLConfig`.
         converged_fraction, converged_spread: see :class:`MCLConfig`.
+        previous: ``(2+,)`` the position the estimate follows (metres), or None.
+        switch_ratio: see :class:`MCLConfig`.
     """
     particles = np.asarray(particles, dtype=np.float64)
     w = np.asarray(weights, dtype=np.float64)
@@ -414,7 +428,8 @@ def estimate(
     w = w / total if total > 0 else np.full(len(w), 1.0 / len(w))
     # Bin the positions and label 8-connected occupied bins.
     b = np.floor(particles[:, :2] / cluster_cell).astype(np.int64)
-    b -= b.min(axis=0)
+    offset = b.min(axis=0)
+    b -= offset
     shape = tuple(b.max(axis=0) + 1)
     mass = np.zeros(shape)
     np.add.at(mass, (b[:, 0], b[:, 1]), w)
@@ -424,6 +439,10 @@ def estimate(
     labels, count = ndimage.label(dense, structure=np.ones((3, 3), dtype=bool))
     cluster_mass = ndimage.sum_labels(mass, labels, index=np.arange(1, count + 1))
     best = int(np.argmax(cluster_mass)) + 1
+    if previous is not None and switch_ratio > 1.0:
+        tracked = _cluster_near(labels, np.floor(np.asarray(previous[:2]) / cluster_cell).astype(np.int64) - offset)
+        if tracked and cluster_mass[best - 1] < switch_ratio * cluster_mass[tracked - 1]:
+            best = tracked
     member = labels[b[:, 0], b[:, 1]] == best
     wm = w[member]
     frac = float(wm.sum())
@@ -439,7 +458,31 @@ def estimate(
     )
 
 
+def _cluster_near(labels: np.ndarray, cell: np.ndarray) -> int:
+    """The cluster label at ``cell`` (bin indices) or, failing that, the most common one in
+    its 3 x 3 neighbourhood; 0 for none."""
+    i, j = int(cell[0]), int(cell[1])
+    window = labels[max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2]
+    if 0 <= i < labels.shape[0] and 0 <= j < labels.shape[1] and labels[i, j]:
+        return int(labels[i, j])
+    found = window[window > 0]
+    return int(np.bincount(found).argmax()) if found.size else 0
+
+
 # --------------------------------------------------------------------------- the filter
+
+
+def _moved(pose: np.ndarray, odom_prev: np.ndarray, odom_curr: np.ndarray) -> np.ndarray:
+    """``pose`` moved by the odometry's relative motion ``prev -> curr`` (no noise)."""
+    d = odom_curr[:2] - odom_prev[:2]
+    c, s = np.cos(odom_prev[2]), np.sin(odom_prev[2])
+    local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])  # in the old robot frame
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return np.array([
+        pose[0] + c * local[0] - s * local[1],
+        pose[1] + s * local[0] + c * local[1],
+        wrap_angle(pose[2] + wrap_angle(odom_curr[2] - odom_prev[2])),
+    ])
 
 
 class MonteCarloLocalizer:
@@ -517,6 +560,7 @@ class MonteCarloLocalizer:
         self._first = True
         self._fresh = np.zeros(n, dtype=bool)
         self._last_measurement: tuple[np.ndarray, np.ndarray] | None = None
+        self._track: np.ndarray | None = None  # the followed estimate, once converged
 
     def update(
         self,
@@ -546,6 +590,8 @@ class MonteCarloLocalizer:
             self.particles = motion_model(
                 self.particles, odom_prev, odom_curr, cfg.motion, self.rng
             )
+            if self._track is not None:
+                self._track = _moved(self._track, odom_prev, odom_curr)
             step = np.hypot(*(odom_curr[:2] - odom_prev[:2]))
             self._travel += float(step)
             self._turn += float(abs(wrap_angle(odom_curr[2] - odom_prev[2])))
@@ -573,10 +619,14 @@ class MonteCarloLocalizer:
             due_injection = cfg.inject_resample is not None and self._injection() > cfg.inject_resample
             if low or due_injection:
                 self._resample()
-        return self.estimate()
+        est = self.estimate()
+        if est.converged or self._track is not None:
+            self._track = est.pose.copy()
+        return est
 
     def estimate(self) -> PoseEstimate:
-        """The current pose estimate (:func:`estimate`)."""
+        """The current pose estimate (:func:`estimate`; once converged, it follows its
+        cluster, see ``MCLConfig.switch_ratio``)."""
         cfg = self.config
         return estimate(
             self.particles,
@@ -585,6 +635,8 @@ class MonteCarloLocalizer:
             cfg.cluster_min_particles,
             cfg.converged_fraction,
             cfg.converged_spread,
+            previous=self._track,
+            switch_ratio=cfg.switch_ratio,
         )
 
     def _weigh(self, likelihood: np.ndarray) -> None:

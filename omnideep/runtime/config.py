@@ -10,6 +10,7 @@ from typing import Any, Literal
 import yaml
 
 from omnideep.config import check_fields, config_from_dict
+from omnideep.mapping.mcl import MCLConfig
 from omnideep.navigation.missions import NavigationConfig
 from omnideep.sim.building import BuildingConfig
 from omnideep.sim.simulator import RigConfig
@@ -60,6 +61,9 @@ class RunConfig:
             (:class:`omnideep.mapping.occupancy.OccupancyConfig` ``range_gate``; None: plain
             log-odds).
         particles: Monte Carlo localisation particles.
+        mcl: the other parameters of Monte Carlo localisation
+            (:class:`omnideep.mapping.mcl.MCLConfig`; its ``num_particles`` is ``particles``),
+            e.g. ``mcl: {switch_ratio: 1.0}`` for the thesis's heaviest-cluster estimate.
         localisation_steps: frames of the global-localisation drive.
         localisation_speed: forward speed of the ``wander`` drive, m/s.
         localisation_drive: ``path`` (the mission's trajectory replayed from a random frame
@@ -103,6 +107,7 @@ class RunConfig:
     map_max_range: float | None = 1.5
     map_range_gate: float | None = 0.3
     particles: int = 1500
+    mcl: MCLConfig = field(default_factory=MCLConfig)
     localisation_steps: int = 150
     localisation_speed: float = 0.35
     localisation_drive: Literal["path", "wander"] = "path"
@@ -132,6 +137,11 @@ class RunConfig:
                 "mcap_image_every": self.mcap_image_every >= 1,
             },
         )
+        if self.mcl.num_particles not in (MCLConfig().num_particles, self.particles):
+            raise ValueError(
+                f"RunConfig.mcl.num_particles ({self.mcl.num_particles}) differs from particles "
+                f"({self.particles}): set the number of particles with `particles`"
+            )
         from omnideep.runtime.faults import FaultConfig
 
         try:

@@ -12,6 +12,7 @@ Outputs in ``OUT``:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -84,7 +85,7 @@ def run_job(
     from omnideep.io import atomic_write_text
     from omnideep.mapping.inverse_sensor import InverseSensorConfig
     from omnideep.mapping.mcap_log import McapLog
-    from omnideep.mapping.mcl import MCLConfig, MonteCarloLocalizer
+    from omnideep.mapping.mcl import MonteCarloLocalizer
     from omnideep.mapping.nav2 import write_nav2_map
     from omnideep.mapping.occupancy import (
         OccupancyConfig,
@@ -144,7 +145,7 @@ def run_job(
         log.grid(mission.steps / config.rate_hz, probs, spec)
         # Global localisation on the map just built, from a new unknown start.
         mcl_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 11]))
-        localizer = MonteCarloLocalizer(probs, spec, MCLConfig(num_particles=config.particles), rng=mcl_rng)
+        localizer = MonteCarloLocalizer(probs, spec, dataclasses.replace(config.mcl, num_particles=config.particles), rng=mcl_rng)
         # The new start (and the kidnap) lie where the map knows free floor: a robot put
         # where it never mapped cannot match its view against the map.
         known_free = occupancy.free_mask()

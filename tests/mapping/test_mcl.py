@@ -124,6 +124,35 @@ def test_estimate_takes_the_heaviest_cluster():
     assert est.converged and est.spread < 0.1
 
 
+def test_a_followed_cluster_is_kept_until_another_holds_switch_ratio_times_its_weight():
+    rng = np.random.default_rng(1)
+    a = np.column_stack([rng.normal(1.0, 0.05, 300), rng.normal(1.0, 0.05, 300), np.zeros(300)])
+    b = np.column_stack([rng.normal(4.0, 0.05, 300), rng.normal(3.0, 0.05, 300), np.zeros(300)])
+    particles = np.concatenate([a, b])
+    heavier_b = np.concatenate([np.ones(300), np.full(300, 1.5)])
+    # the thesis's rule: the heaviest (b); following a: a, until b holds twice its weight
+    assert estimate(particles, heavier_b).pose[0] == pytest.approx(4.0, abs=0.05)
+    kept = estimate(particles, heavier_b, previous=np.array([1.02, 0.98]), switch_ratio=2.0)
+    assert kept.pose[0] == pytest.approx(1.0, abs=0.05) and kept.fraction == pytest.approx(0.4, abs=0.01)
+    much_heavier_b = np.concatenate([np.ones(300), np.full(300, 2.5)])
+    moved = estimate(particles, much_heavier_b, previous=np.array([1.02, 0.98]), switch_ratio=2.0)
+    assert moved.pose[0] == pytest.approx(4.0, abs=0.05)
+    # a followed position where no cluster is falls back to the heaviest
+    alone = estimate(particles, heavier_b, previous=np.array([7.0, 7.0]), switch_ratio=2.0)
+    assert alone.pose[0] == pytest.approx(4.0, abs=0.05)
+
+
+def test_the_filter_follows_its_cluster_only_once_converged(world):
+    spec, _, occ, path, views = world
+    mcl = MonteCarloLocalizer(occ, spec, MCLConfig(num_particles=400), np.random.default_rng(0))
+    assert mcl._track is None
+    mcl.init_pose(path[0])
+    est = mcl.update(np.zeros(3), np.zeros(3), views[0], RES)
+    assert est.converged and np.allclose(mcl._track, est.pose)
+    mcl.init_global()
+    assert mcl._track is None
+
+
 def test_yaw_mean_is_circular():
     particles = np.array([[1.0, 1.0, np.pi - 0.05], [1.0, 1.0, -np.pi + 0.05]] * 5)
     est = estimate(particles, np.ones(10))

@@ -97,6 +97,16 @@ def test_run_config_sets_navigation_parameters_and_names_a_bad_one(tmp_path):
         load_run_config(nav)
 
 
+def test_run_config_sets_localisation_parameters_with_one_particle_count(tmp_path):
+    path = tmp_path / "mcl.yaml"
+    path.write_text("particles: 800\nmcl:\n  switch_ratio: 1.0\n")
+    config = load_run_config(path)
+    assert config.mcl.switch_ratio == 1.0 and config.particles == 800
+    path.write_text("particles: 800\nmcl:\n  num_particles: 500\n")
+    with pytest.raises(ValueError, match=r"mcl\.num_particles \(500\) differs from particles \(800\)"):
+        load_run_config(path)
+
+
 def test_repository_default_config_loads(repo_root):
     config = load_run_config(repo_root / "configs" / "run" / "default.yaml")
     from omnideep.navigation.language import parse_mission
