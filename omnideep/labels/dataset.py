@@ -131,7 +131,7 @@ def _groundtruth_overhang(manifest: dict[str, Any]) -> Callable[[Frame, np.ndarr
     only)."""
     from omnideep.data.config import DatasetConfig
     from omnideep.labels.omnidepth import OmniDepthConfig, range_points
-    from omnideep.labels.overhang import footprint_mask, obstacle_points
+    from omnideep.labels.overhang import overhang_mask
 
     rig = DatasetConfig.from_dict(manifest["config"], source="manifest.json config").rig
     c = OmniDepthConfig()
@@ -139,13 +139,10 @@ def _groundtruth_overhang(manifest: dict[str, Any]) -> Callable[[Frame, np.ndarr
 
     def truth(frame: Frame, gt_semantic: np.ndarray) -> np.ndarray:
         points, valid = range_points(frame.omni_range, rig.camera, rig.camera_height)
-        obstacle = obstacle_points(
-            points, valid & (gt_semantic == clutter_id), gt_semantic == floor_id, gt_semantic == vertical_id,
-            min_height=c.clutter_min_height_m, max_height=c.overhang_max_height_m, cell=c.overhang_cell_m or 0.05,
-        )
-        return footprint_mask(
-            points, valid & (gt_semantic == floor_id), obstacle,
-            cell=c.overhang_cell_m or 0.05, dilate_cells=c.overhang_dilate_cells,
+        return overhang_mask(
+            points, valid & (gt_semantic == clutter_id), valid & (gt_semantic == floor_id), gt_semantic == vertical_id,
+            min_height=c.clutter_min_height_m, max_height=c.overhang_max_height_m, cell=c.overhang_cell_m,
+            dilate_cells=c.overhang_dilate_cells,
         )
 
     return truth

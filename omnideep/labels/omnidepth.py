@@ -60,7 +60,7 @@ from omnideep.frame import Frame
 from omnideep.geometry.camera import CameraModel
 from omnideep.geometry.frames import annulus_rays
 from omnideep.labels.labelset import LabelSet
-from omnideep.labels.overhang import footprint_mask, obstacle_points
+from omnideep.labels.overhang import overhang_mask
 
 __all__ = [
     "OmniDepthConfig",
@@ -495,12 +495,9 @@ def omnidepth_labels(
     confidence = np.where(defined, confidence, np.float32(0.0)).astype(np.float32)
     overhang = None
     if config.overhang_cell_m > 0:  # step 6, on the sensor's points (every valid pixel)
-        is_floor = semantic == _FLOOR
-        obstacle = obstacle_points(
-            points, valid, is_floor, semantic == _VERTICAL, min_height=config.clutter_min_height_m,
+        overhang = overhang_mask(
+            points, valid, semantic == _FLOOR, semantic == _VERTICAL, min_height=config.clutter_min_height_m,
             max_height=config.overhang_max_height_m, cell=config.overhang_cell_m,
-        )
-        overhang = footprint_mask(
-            points, is_floor, obstacle, cell=config.overhang_cell_m, dilate_cells=config.overhang_dilate_cells
+            dilate_cells=config.overhang_dilate_cells,
         )
     return LabelSet(semantic=semantic, layout=layout, confidence=confidence, overhang=overhang)

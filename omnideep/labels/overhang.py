@@ -21,7 +21,36 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["obstacle_points", "footprint_mask"]
+__all__ = ["overhang_mask", "obstacle_points", "footprint_mask"]
+
+
+def overhang_mask(
+    points: np.ndarray,
+    valid: np.ndarray,
+    floor: np.ndarray,
+    wall: np.ndarray,
+    *,
+    min_height: float,
+    max_height: float,
+    cell: float = 0.05,
+    dilate_cells: int = 1,
+) -> np.ndarray:
+    """Steps 1-3: the ``floor`` pixels under a point the robot would touch.
+
+    Args:
+        points: ``(H, W, 3)`` robot-frame points, metres (``z`` above the floor).
+        valid: ``(H, W)`` bool, pixels whose point may be an obstacle.
+        floor: ``(H, W)`` bool, floor pixels.
+        wall: ``(H, W)`` bool, tall structure (:func:`obstacle_points`).
+        min_height, max_height: the obstacle points' height band, metres.
+        cell: footprint grid cell, metres.
+        dilate_cells: the obstacles' footprint grows by this many cells.
+
+    Returns:
+        ``(H, W)`` bool, a subset of ``floor``.
+    """
+    obstacle = obstacle_points(points, valid, floor, wall, min_height=min_height, max_height=max_height, cell=cell)
+    return footprint_mask(points, floor, obstacle, cell=cell, dilate_cells=dilate_cells)
 
 
 def obstacle_points(

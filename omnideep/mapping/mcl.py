@@ -50,7 +50,7 @@ from omnideep.config import check_fields, config_from_dict
 from omnideep.mapping.inverse_sensor import local_grid_points
 from omnideep.mapping.occupancy import GridSpec
 from omnideep.sim.odometry import OdometryConfig, sample_motion_model_odometry
-from omnideep.sim.robot import wrap_angle
+from omnideep.sim.robot import pose_between, pose_compose, wrap_angle
 
 __all__ = [
     "MCLConfig",
@@ -472,19 +472,6 @@ def _cluster_near(labels: np.ndarray, cell: np.ndarray) -> int:
 # --------------------------------------------------------------------------- the filter
 
 
-def _moved(pose: np.ndarray, odom_prev: np.ndarray, odom_curr: np.ndarray) -> np.ndarray:
-    """``pose`` moved by the odometry's relative motion ``prev -> curr`` (no noise)."""
-    d = odom_curr[:2] - odom_prev[:2]
-    c, s = np.cos(odom_prev[2]), np.sin(odom_prev[2])
-    local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])  # in the old robot frame
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    return np.array([
-        pose[0] + c * local[0] - s * local[1],
-        pose[1] + s * local[0] + c * local[1],
-        wrap_angle(pose[2] + wrap_angle(odom_curr[2] - odom_prev[2])),
-    ])
-
-
 class MonteCarloLocalizer:
     """Augmented Monte Carlo localisation on a fixed occupancy map.
 
@@ -591,7 +578,7 @@ class MonteCarloLocalizer:
                 self.particles, odom_prev, odom_curr, cfg.motion, self.rng
             )
             if self._track is not None:
-                self._track = _moved(self._track, odom_prev, odom_curr)
+                self._track = pose_compose(self._track, pose_between(odom_prev, odom_curr))
             step = np.hypot(*(odom_curr[:2] - odom_prev[:2]))
             self._travel += float(step)
             self._turn += float(abs(wrap_angle(odom_curr[2] - odom_prev[2])))
