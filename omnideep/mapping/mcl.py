@@ -9,8 +9,13 @@ One update of :class:`MonteCarloLocalizer` runs the particle filter's steps:
    frame) is matched against the map at each particle's pose by the normalised
    cross-correlation of eqs. 8.5.4-8.5.6 over a subsample of its informative cells; the
    correlation ``rho`` in ``[-1, 1]`` is shifted to ``(rho + 1) / 2`` (the thesis) and raised
-   to ``sharpness`` (1 is the thesis; larger values make the filter more decisive);
+   to ``sharpness`` (1 is the thesis; the default 32 makes the filter decisive: on 96
+   tuning buildings it settled within 5 m in 0.95 of the runs against 0.84 with 6);
    particles standing on a cell the map does not know as free are down-weighted;
+   ``history_views`` earlier views (one per ``history_spacing`` of travel) join the match
+   with ``history_cells`` cells each, moved into the current frame by the odometry (an
+   addition to the thesis: a 1.5 m view of a corridor matches many stretches of it, and
+   the views behind the robot widen it along the path the map knows);
 3. ``low_variance_resample`` (Probabilistic Robotics, table 4.4) when the effective sample
    size falls below ``resample_threshold * N``, or when the injection below is due (its
    fraction above ``inject_resample``: a kidnapped robot's cloud scores uniformly low and
@@ -108,6 +113,12 @@ class MCLConfig:
         converged_spread: ... and its position std is below this, metres.
         switch_ratio: once converged, the estimate stays with its cluster until another holds
             this many times its weight (1: always the heaviest cluster).
+        history_views: earlier views whose cells join each measurement, brought into the
+            current robot frame by the odometry (0: the current view only, the thesis).
+            After a kidnap they are wrong until they drop out (``history_views *
+            history_spacing`` metres of travel).
+        history_spacing: the earlier views are kept one per this much travel, metres.
+        history_cells: cells matched from each earlier view.
     """
 
     num_particles: int = 1500
@@ -115,7 +126,7 @@ class MCLConfig:
     num_cells: int = 256
     occupied_threshold: float = 0.65
     free_threshold: float = 0.35
-    sharpness: float = 6.0
+    sharpness: float = 32.0
     map_blur: float = 0.1
     outside_free_weight: float = 0.05
     map_free_threshold: float = 0.35
@@ -134,6 +145,9 @@ class MCLConfig:
     converged_fraction: float = 0.8
     converged_spread: float = 0.3
     switch_ratio: float = 2.0
+    history_views: int = 2
+    history_spacing: float = 0.75
+    history_cells: int = 128
 
     def __post_init__(self) -> None:
         check_fields(
@@ -162,6 +176,9 @@ class MCLConfig:
                 "converged_fraction": 0.0 < self.converged_fraction <= 1.0,
                 "converged_spread": self.converged_spread > 0.0,
                 "switch_ratio": self.switch_ratio >= 1.0,
+                "history_views": self.history_views >= 0,
+                "history_spacing": self.history_spacing > 0.0,
+                "history_cells": self.history_cells >= 1,
             },
         )
 
@@ -254,7 +271,7 @@ def measurement_model(
     values: np.ndarray,
     occupancy: np.ndarray,
     spec: GridSpec,
-    sharpness: float = 6.0,
+    sharpness: float = 32.0,
     outside_free_weight: float = 0.05,
     free_threshold: float = 0.35,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -548,6 +565,9 @@ class MonteCarloLocalizer:
         self._fresh = np.zeros(n, dtype=bool)
         self._last_measurement: tuple[np.ndarray, np.ndarray] | None = None
         self._track: np.ndarray | None = None  # the followed estimate, once converged
+        # Earlier views: (odometry pose, robot-frame points, values), newest last.
+        self._views: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._view_travel = 0.0
 
     def update(
         self,
@@ -581,6 +601,7 @@ class MonteCarloLocalizer:
                 self._track = pose_compose(self._track, pose_between(odom_prev, odom_curr))
             step = np.hypot(*(odom_curr[:2] - odom_prev[:2]))
             self._travel += float(step)
+            self._view_travel += float(step)
             self._turn += float(abs(wrap_angle(odom_curr[2] - odom_prev[2])))
         self.measured = False
         due = (
@@ -597,6 +618,8 @@ class MonteCarloLocalizer:
                 cfg.occupied_threshold,
                 cfg.free_threshold,
             )
+            if cfg.history_views:
+                points, values = self._with_history(odom_curr, local, local_resolution, points, values)
             self._weigh(self._likelihood(self.particles, points, values))
             self._last_measurement = (points, values)
             self.measured = True
@@ -610,6 +633,27 @@ class MonteCarloLocalizer:
         if est.converged or self._track is not None:
             self._track = est.pose.copy()
         return est
+
+    def _with_history(
+        self, odom: np.ndarray, local: np.ndarray, resolution: float, points: np.ndarray, values: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The current view's cells plus ``history_cells`` of each kept earlier view, moved
+        into the current robot frame by the odometry; keeps this view once the robot has
+        travelled ``history_spacing`` since the last kept one (the oldest drops out)."""
+        cfg = self.config
+        all_points, all_values = [points], [values]
+        for odom_then, p, v in self._views:
+            rel = pose_between(odom, odom_then)  # the earlier robot frame in the current one
+            c, s = np.cos(rel[2]), np.sin(rel[2])
+            all_points.append(np.stack([rel[0] + c * p[:, 0] - s * p[:, 1], rel[1] + s * p[:, 0] + c * p[:, 1]], axis=1))
+            all_values.append(v)
+        if not self._views or self._view_travel >= cfg.history_spacing:
+            kept = select_cells(
+                local, resolution, cfg.history_cells, self.rng, cfg.occupied_threshold, cfg.free_threshold
+            )
+            self._views = [*self._views, (odom.copy(), *kept)][-cfg.history_views :]
+            self._view_travel = 0.0
+        return np.concatenate(all_points), np.concatenate(all_values)
 
     def estimate(self) -> PoseEstimate:
         """The current pose estimate (:func:`estimate`; once converged, it follows its

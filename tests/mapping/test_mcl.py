@@ -212,7 +212,12 @@ def test_tracking_from_a_known_start(world):
     mcl.init_pose(path[0], std_xy=0.1, std_yaw=0.05)
     errors, converged = _drive(mcl, path, views, seed=1)
     assert errors.max() < 0.2 and np.sqrt(np.mean(errors**2)) < 0.08
-    assert converged[10:].mean() > 0.9  # augmented MCL may inject a few random particles
+    # Augmented MCL injects random particles where the likelihood dips (with sharpness 32 a
+    # small dip of the correlation is a large one of the weight: a quarter of the particles
+    # at times on this tour), and they take weight from the cluster; the flag holds on 0.88
+    # of the frames here (1.00 with sharpness 6). That injection is what global convergence
+    # and kidnap recovery live on (docs/mapping.md, session 13).
+    assert converged[10:].mean() > 0.8
 
 
 def test_global_localisation_from_a_uniform_start(world):
@@ -247,7 +252,11 @@ def test_kidnapped_robot_recovers_by_random_injection(world):
         )
         mcl.init_pose(carried[0])
         errors, converged = _drive(mcl, carried, seen, seed=100 + seed, kidnap_at=120)
-        assert errors[:118].max() < 0.2  # tracked before
+        # tracked before: within 0.25 m (0.1-0.21 m over these seeds; 0.05-0.11 m without the
+        # views behind the robot, whose cells carry the odometry's drift over 1.5 m: on these
+        # perfect synthetic views that costs centimetres, on the model's views in the
+        # benchmark it halved the runs lost after convergence, docs/mapping.md)
+        assert errors[:118].max() < 0.25
         assert errors[119:125].max() > 0.5  # lost right after the kidnapping
         recovered.append(bool(converged[-20:].all() and errors[-20:].max() < 0.15))
     assert sum(recovered) >= 4, recovered
@@ -303,3 +312,29 @@ def test_config_rejects_bad_values():
         MCLConfig.from_dict({"particles": 10})
     cfg = MCLConfig.from_dict({"motion": {"alpha1": 0.1}})
     assert cfg.motion.alpha1 == 0.1 and cfg.num_particles == 1500
+
+
+def test_earlier_views_join_the_measurement_in_the_current_frame(world):
+    """With ``history_views``, a measurement matches the current view's cells plus
+    ``history_cells`` of each kept earlier view, moved into the current robot frame by the
+    odometry (a point at ``p`` in the earlier frame is at ``R(-dyaw) (p - t)`` now)."""
+    spec, _, occ, path, views = world
+    cfg = MCLConfig(num_particles=50, num_cells=32, history_views=1, history_spacing=0.1, history_cells=16)
+    mcl = MonteCarloLocalizer(occ, spec, cfg, np.random.default_rng(0))
+    mcl.init_pose(path[0])
+    odo_a, odo_b = np.zeros(3), np.array([0.5, 0.2, 0.3])
+    mcl.update(odo_a, odo_a, views[0], RES)  # the first update measures and keeps this view
+    kept_points, kept_values = mcl._views[0][1:]
+    assert len(mcl._last_measurement[0]) == 32 and len(kept_points) == 16
+    mcl.update(odo_a, odo_b, views[5], RES)
+    points, values = mcl._last_measurement
+    assert len(points) == 32 + 16
+    c, s = np.cos(-0.3), np.sin(-0.3)
+    moved = (kept_points - odo_b[:2]) @ np.array([[c, s], [-s, c]])
+    np.testing.assert_allclose(points[32:], moved, atol=1e-9)
+    np.testing.assert_array_equal(values[32:], kept_values)
+    # the view at b is kept now (0.54 m >= history_spacing) and, history_views being 1, replaces a
+    assert len(mcl._views) == 1 and np.array_equal(mcl._views[0][0], odo_b)
+    mcl.init_global()
+    assert mcl._views == []
+
