@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -71,7 +72,9 @@ class RunConfig:
             the building) or ``wander`` (straight on with obstacle avoidance, from a random
             mapped waypoint).
         converged_within: the estimate counts as converged once within this distance of the
-            true pose (metres) for ``converged_frames`` frames in a row.
+            true pose (metres) and ``converged_yaw_within`` of its heading (radians) for
+            ``converged_frames`` frames in a row.
+        converged_yaw_within: see ``converged_within`` (pi: the position alone, the criterion of the runs before 2026-12-14).
         converged_frames: see ``converged_within``.
         kidnap_at: frame of the localisation drive at which the robot is carried to a random
             pose without its odometry noticing (the kidnapped-robot trial); None: no kidnap.
@@ -112,6 +115,7 @@ class RunConfig:
     localisation_speed: float = 0.35
     localisation_drive: Literal["path", "wander"] = "path"
     converged_within: float = 0.5
+    converged_yaw_within: float = 0.5
     converged_frames: int = 5
     kidnap_at: int | None = None
     mcap_image_every: int = 5
@@ -132,6 +136,9 @@ class RunConfig:
                 "particles": self.particles >= 10,
                 "localisation_steps": self.localisation_steps >= 0,
                 "localisation_drive": self.localisation_drive in ("path", "wander"),
+                "converged_within": self.converged_within > 0,
+                "converged_yaw_within": 0 < self.converged_yaw_within <= math.pi,
+                "converged_frames": self.converged_frames >= 1,
                 "threads": self.threads >= 1,
                 "free_threshold": 0.0 < self.free_threshold < 1.0,
                 "mcap_image_every": self.mcap_image_every >= 1,

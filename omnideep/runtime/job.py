@@ -163,6 +163,7 @@ def run_job(
             start=loc_start, rig=config.rig, drive=drive, rate_hz=config.rate_hz,
             steps=config.localisation_steps, speed=config.localisation_speed,
             converged_within=config.converged_within, converged_frames=config.converged_frames,
+            converged_yaw_within=config.converged_yaw_within,
             kidnap_at=config.kidnap_at, mapped=mapped, inverse_sensor=near, progress=tick("localisation", config.localisation_steps),
         )
         for k, (truth, est) in enumerate(zip(loc.truth, loc.estimates, strict=True)):

@@ -47,7 +47,7 @@ from omnideep.navigation.avoidance import with_laser_obstacles
 from omnideep.navigation.perception import Percept
 from omnideep.sim.laser import laser_azimuths
 from omnideep.sim.odometry import Odometry
-from omnideep.sim.robot import PIONEER_RADIUS, unicycle_step
+from omnideep.sim.robot import PIONEER_RADIUS, unicycle_step, wrap_angle
 
 __all__ = [
     "Perception",
@@ -375,6 +375,7 @@ def localise(
     speed: float,
     converged_within: float,
     converged_frames: int,
+    converged_yaw_within: float = np.pi,
     kidnap_at: int | None = None,
     mapped: Callable[[np.ndarray], np.ndarray] | None = None,
     drive: Any = None,
@@ -391,7 +392,9 @@ def localise(
     The localizer (:class:`omnideep.mapping.mcl.MonteCarloLocalizer`) starts from particles
     uniform over the map's free cells and sees only odometry and the perception's local
     grids. The run has converged after the first frame from which the estimate stays within
-    ``converged_within`` metres of the truth for ``converged_frames`` frames; the RMSE is
+    ``converged_within`` metres and ``converged_yaw_within`` radians of the truth for
+    ``converged_frames`` frames (a heading turned half round, as in a corridor that looks the
+    same both ways, is not converged, wherever the position); the RMSE is
     over the frames after that. With ``kidnap_at``, the robot is carried to a random free
     pose at that frame, at least ``kidnap_min_distance`` metres away (odometry unaware; a
     frame of the replayed route, or a waypoint ``mapped`` accepts: somewhere the map knows),
@@ -449,13 +452,15 @@ def localise(
         if progress is not None:
             progress(step, f"localising · error {err:.2f} m")
     errors = np.asarray(out.errors_m)
-    first = _first_converged(errors, converged_within, converged_frames)
+    yaw_errors = np.abs(wrap_angle(np.array([e[2] - t[2] for e, t in zip(out.estimates, out.truth, strict=True)])))
+    ok = (errors <= converged_within) & (yaw_errors <= converged_yaw_within)
+    first = _first_converged(ok, converged_frames)
     if first is not None:
         out.converged_after_m = float(out.travelled_m[first])
         after = errors[first:] if kidnap_step is None else errors[first:kidnap_step]
         out.rmse_m = float(np.sqrt(np.mean(after**2))) if len(after) else None
     if kidnap_step is not None:
-        again = _first_converged(errors[kidnap_step:], converged_within, converged_frames)
+        again = _first_converged(ok[kidnap_step:], converged_frames)
         out.kidnapped = {"step": kidnap_step, "recovered": again is not None,
                          "recovered_after_frames": again}
     return out
@@ -503,8 +508,8 @@ def start_pose_random(world: World, mapped: Callable[[np.ndarray], np.ndarray] |
     return np.array([wp[k, 0], wp[k, 1], float(world.rng.uniform(-math.pi, math.pi))])
 
 
-def _first_converged(errors: np.ndarray, within: float, frames: int) -> int | None:
-    ok = errors <= within
+def _first_converged(ok: np.ndarray, frames: int) -> int | None:
+    """The first frame of the first ``frames`` frames in a row where ``ok`` holds."""
     run = 0
     for i, good in enumerate(ok):
         run = run + 1 if good else 0

@@ -251,3 +251,46 @@ def test_bench_run_command_writes_the_summary_with_the_retry_counts(tmp_path, ca
     assert summary["buildings"] == 1 and summary["runs"][0]["building_seed"] == 3
     assert summary["figures"]["behaviors_retried"] >= 0
     assert "behaviors retried" in capsys.readouterr().out
+
+
+def test_a_heading_turned_half_round_is_not_converged():
+    """A robot standing still whose estimate is 0.3 m off with the heading turned by pi for
+    the first 8 frames, then exact: with the heading criterion (0.5 rad) the run converges
+    at frame 8 and the RMSE after it is 0; by position alone (``converged_yaw_within = pi``)
+    it converges at frame 0 and the 8 frames 0.3 m off count."""
+    from omnideep.mapping.mcl import PoseEstimate
+    from omnideep.navigation.avoidance import ObstacleAvoidance
+    from omnideep.navigation.ground_truth import GroundTruthPerception
+    from omnideep.runtime.loop import World, localise, start_pose
+    from omnideep.runtime.path_drive import RouteReplay
+    from omnideep.sim.building import generate_building
+    from omnideep.sim.robot import wrap_angle
+    from omnideep.sim.simulator import RigConfig, Simulator
+
+    b = generate_building(BuildingConfig.tiny(), seed=3, style="office")
+    rig = RigConfig()
+    start = start_pose(b, np.random.default_rng(0))
+
+    class Flipped:
+        def init_global(self):
+            self.frame = 0
+
+        def update(self, odo_prev, odo_curr, local, resolution):
+            off = self.frame < 8
+            self.frame += 1
+            pose = start + ([0.3, 0.0, np.pi] if off else [0.0, 0.0, 0.0])
+            return PoseEstimate(np.array([pose[0], pose[1], wrap_angle(pose[2])]), 1.0, 0.0, True)
+
+    def rmse(yaw_within: float) -> float | None:
+        world = World(b, Simulator(b, rig, nthreads=1), np.random.default_rng(0))
+        out = localise(
+            world, GroundTruthPerception(b, rig.camera, rig.camera_height), Flipped(),
+            ObstacleAvoidance(), start=start, rig=rig, rate_hz=5.0, steps=20, speed=0.0,
+            converged_within=0.5, converged_frames=5, converged_yaw_within=yaw_within,
+            drive=RouteReplay(start[None, :], 20),
+        )
+        assert out.converged_after_m == 0.0  # the robot stands still
+        return out.rmse_m
+
+    assert rmse(0.5) == pytest.approx(0.0, abs=1e-9)
+    assert rmse(np.pi) == pytest.approx(0.3 * np.sqrt(8 / 20), abs=1e-6)
