@@ -23,7 +23,7 @@ COMMANDS: tuple[tuple[str, str], ...] = (
     ("inspect", "validate a dataset and print its statistics and checksum"),
     ("preview", "write a contact sheet of simulated frames"),
     ("labels", "self-supervised labels from depth for a dataset, with a quality report"),
-    ("bench", "benchmarks (sim: simulator throughput; onnx: model latency; run: the main job over many buildings; "
+    ("bench", "benchmarks (sim: simulator throughput; onnx: model latency; run: the main job over many buildings; localise: its localisation replayed; "
               "perception, report: learned vs engineered perception and its report)"),
     ("baseline", "classical baselines: fit, eval (Scorer JSON) and figures"),
     ("export", "export a trained perception checkpoint to ONNX (with metadata, checked)"),

@@ -1,5 +1,6 @@
-"""``omnideep bench sim|onnx|run|metric|perception|report``: simulator throughput on one core;
-exported-model latency; the main job over many buildings; the calibrated camera model
+"""``omnideep bench sim|onnx|run|localise|metric|perception|report``: simulator throughput on one core;
+exported-model latency; the main job over many buildings; its localisation phase replayed on
+their maps (:mod:`omnideep.runtime.localisation_replay`); the calibrated camera model
 against the laser-fitted regression of thesis 8.3.2 (:mod:`omnideep.runtime.metric_study`);
 learned vs engineered perception (:mod:`omnideep.commands.bench_perception`) and its report.
 
@@ -52,6 +53,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     runs.add_argument("--perception", choices=("onnx", "groundtruth"), default=None, help="perception source")
     runs.add_argument("--out", type=Path, default=Path("out/bench-run"), help="per-building outputs (default out/bench-run)")
     runs.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the summary as JSON")
+    loc = sub.add_parser(
+        "localise", help="global localisation replayed on the maps and routes of earlier bench run outputs",
+        description="the localisation phase of omnideep run on recorded runs (omnideep/runtime/localisation_replay.py)",
+    )
+    loc.add_argument("runs", type=Path, nargs="+", metavar="DIR",
+                     help="bench run outputs (--out) or their building-NNN directories")
+    loc.add_argument("--config", type=Path, default=None,
+                     help="run config YAML, e.g. with mcl settings to compare (default configs/run/default.yaml when present)")
+    loc.add_argument("--perception", choices=("onnx", "groundtruth"), default=None, help="perception source")
+    loc.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the summary as JSON")
     metric = sub.add_parser(
         "metric", help="calibrated model vs the laser-fitted image-to-metric regression (thesis 8.3.2)",
         description="fit the robust regression of border radius to laser range, score it and the calibrated model",
@@ -259,7 +270,9 @@ def run(args: argparse.Namespace) -> int:
         return _run_runs(args)
     if args.benchmark == "metric":
         return _run_metric(args)
-    if args.benchmark != "sim":  # argparse offers only "sim", "onnx", "run", "metric", "perception", "report"
+    if args.benchmark == "localise":
+        return _run_localise(args)
+    if args.benchmark != "sim":  # argparse offers only "sim", "onnx", "run", "localise", "metric", "perception", "report"
         print(f"bench: unknown benchmark {args.benchmark!r}", file=sys.stderr)
         return 2
     try:
@@ -361,6 +374,36 @@ def _run_runs(args: argparse.Namespace) -> int:
         print(f"  {name:34s} {value:>8s}  target {row['target']:8s} {mark}")
     f = summary["figures"]
     print(f"  behaviors retried {f['behaviors_retried']:.0f}, of them succeeded {f['behaviors_succeeded_on_retry']:.0f}")
+    if args.json is not None:
+        atomic_write_text(args.json, json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+def _run_localise(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from omnideep.commands.run import config_path
+    from omnideep.io import atomic_write_text
+    from omnideep.runtime.benchmark import TARGETS
+    from omnideep.runtime.config import load_run_config
+    from omnideep.runtime.localisation_replay import replay_runs
+
+    dirs = []
+    for path in args.runs:
+        inner = sorted(path.glob("building-*")) if path.is_dir() else []
+        dirs.extend(inner if inner else [path])
+    try:
+        config = load_run_config(config_path(args.config), perception=args.perception)
+        with Progress(transient=True) as bar:
+            task = bar.add_task("buildings", total=len(dirs))
+            summary = replay_runs(dirs, config, progress=lambda k, n, m: bar.update(task, completed=k))
+    except ValueError as e:
+        print(f"bench: {e}", file=sys.stderr)
+        return 2
+    for name, value in summary["figures"].items():
+        shown = "n/a" if value is None else f"{value:.3f}"
+        target = " ".join(map(str, TARGETS[name])) if name in TARGETS else ""
+        print(f"  {name:34s} {shown:>8s}  {('target ' + target) if target else ''}")
     if args.json is not None:
         atomic_write_text(args.json, json.dumps(summary, indent=2) + "\n")
     return 0

@@ -16,7 +16,7 @@ import numpy as np
 
 from omnideep.runtime.config import RunConfig
 
-__all__ = ["TARGETS", "bench_runs", "summarise"]
+__all__ = ["TARGETS", "bench_runs", "localisation_figures", "summarise"]
 
 #: Target per figure: (comparison, value).
 TARGETS: dict[str, tuple[str, float]] = {
@@ -36,6 +36,25 @@ def _median(values: Sequence[float | None]) -> float | None:
     return float(np.median(v)) if v else None
 
 
+def localisation_figures(runs: Sequence[dict[str, Any]]) -> dict[str, float | None]:
+    """The global-localisation figures of per-building metrics: the fraction converged
+    within 5 m of travel, the medians of the distance to convergence and of the RMSE after
+    it, the fraction of converged runs whose RMSE exceeds 0.15 m, the fraction of kidnaps
+    recovered and the median MCL update time."""
+    kid = [r["loc_kidnapped"] for r in runs if r.get("loc_kidnapped")]
+    rmse = [r["loc_rmse_m"] for r in runs if r["loc_rmse_m"] is not None]
+    return {
+        "loc_converged_within_5m_fraction": float(
+            np.mean([r["loc_converged_after_m"] is not None and r["loc_converged_after_m"] <= 5.0 for r in runs])
+        ),
+        "loc_converged_after_m": _median([r["loc_converged_after_m"] for r in runs]),
+        "loc_rmse_m": _median(rmse),
+        "loc_rmse_above_0.15m_fraction": float(np.mean(np.asarray(rmse) > 0.15)) if rmse else None,
+        "kidnap_recovered_fraction": float(np.mean([k["recovered"] for k in kid])) if kid else None,
+        "mcl_update_ms": _median([r["mcl_update_ms"]["median"] for r in runs]),
+    }
+
+
 def summarise(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Aggregate per-building metrics and compare them with :data:`TARGETS`."""
     if not runs:
@@ -52,14 +71,8 @@ def summarise(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "map_iou": float(np.mean([r["map_iou"] for r in runs])),
         "laser_map_iou": float(np.mean([r["laser_map_iou"] for r in runs])),
         "semantic_map_accuracy": _median([r["semantic_map_accuracy"] for r in runs]),
-        "loc_converged_within_5m_fraction": float(
-            np.mean([r["loc_converged_after_m"] is not None and r["loc_converged_after_m"] <= 5.0 for r in runs])
-        ),
-        "loc_converged_after_m": _median([r["loc_converged_after_m"] for r in runs]),
-        "loc_rmse_m": _median([r["loc_rmse_m"] for r in runs]),
-        "kidnap_recovered_fraction": float(np.mean([k["recovered"] for k in kid])) if kid else None,
+        **localisation_figures(runs),
         "loop_hz": _median([r["loop_hz"] for r in runs]),
-        "mcl_update_ms": _median([r["mcl_update_ms"]["median"] for r in runs]),
     }
     table = {}
     for name, (op, target) in TARGETS.items():
