@@ -10,7 +10,8 @@ One update of :class:`MonteCarloLocalizer` runs the particle filter's steps:
    cross-correlation of eqs. 8.5.4-8.5.6 over a subsample of its informative cells; the
    correlation ``rho`` in ``[-1, 1]`` is shifted to ``(rho + 1) / 2`` (the thesis) and raised
    to ``sharpness`` (1 is the thesis; the default 32 makes the filter decisive: on 96
-   tuning buildings it settled within 5 m in 0.95 of the runs against 0.84 with 6);
+   tuning buildings it converged within 5 m in 0.96 of the runs against 0.88 with 6,
+   docs/mapping.md);
    particles standing on a cell the map does not know as free are down-weighted;
    ``history_views`` earlier views (one per ``history_spacing`` of travel) join the match
    with ``history_cells`` cells each, moved into the current frame by the odometry (an

@@ -78,8 +78,9 @@ def read_recorded_run(run_dir: str | Path, shape: tuple[int, int] | None = None)
         if not log.get(topic):
             raise ValueError(f"{run_dir / 'run.mcap'}: no {topic} message")
     grid = log["/map"][-1][2]
-    rows = len(base64.b64decode(grid["data"])) // int(grid["column_count"])
-    data = np.frombuffer(base64.b64decode(grid["data"]), np.uint8).reshape(rows, int(grid["column_count"]))
+    cells = np.frombuffer(base64.b64decode(grid["data"]), np.uint8)
+    cols = int(grid["column_count"])
+    data = cells.reshape(len(cells) // cols, cols)
     if shape is not None and data.shape != tuple(shape):
         raise ValueError(f"{run_dir / 'run.mcap'}: map is {data.shape}, the building's grid is {tuple(shape)}")
     poses = [m["pose"] for _, _, m in log["/pose"]]
