@@ -53,6 +53,7 @@ import numpy as np
 from scipy import ndimage
 
 from omnideep.config import check_fields, config_from_dict
+from omnideep.labels.registration import transform_points_2d
 from omnideep.mapping.inverse_sensor import local_grid_points
 from omnideep.mapping.occupancy import GridSpec
 from omnideep.sim.odometry import OdometryConfig, sample_motion_model_odometry
@@ -644,9 +645,8 @@ class MonteCarloLocalizer:
         cfg = self.config
         all_points, all_values = [points], [values]
         for odom_then, p, v in self._views:
-            rel = pose_between(odom, odom_then)  # the earlier robot frame in the current one
-            c, s = np.cos(rel[2]), np.sin(rel[2])
-            all_points.append(np.stack([rel[0] + c * p[:, 0] - s * p[:, 1], rel[1] + s * p[:, 0] + c * p[:, 1]], axis=1))
+            # the earlier robot frame in the current one
+            all_points.append(transform_points_2d(pose_between(odom, odom_then), p))
             all_values.append(v)
         if not self._views or self._view_travel >= cfg.history_spacing:
             kept = select_cells(

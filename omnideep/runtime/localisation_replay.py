@@ -110,7 +110,6 @@ def replay_localisation(run_dir: str | Path, config: RunConfig) -> dict[str, Any
     from omnideep.runtime.loop import World, localise, map_spec
     from omnideep.runtime.path_drive import RouteReplay
     from omnideep.sim.building import generate_building
-    from omnideep.sim.robot import wrap_angle
     from omnideep.sim.simulator import Simulator
 
     seed = int(json.loads((Path(run_dir) / "metrics.json").read_text())["building_seed"])
@@ -140,7 +139,6 @@ def replay_localisation(run_dir: str | Path, config: RunConfig) -> dict[str, Any
         converged_frames=config.converged_frames, converged_yaw_within=config.converged_yaw_within,
         kidnap_at=kidnap_at, mapped=mapped, inverse_sensor=InverseSensorConfig(max_range=config.map_max_range),
     )
-    yaw = [abs(float(wrap_angle(e[2] - t[2]))) for e, t in zip(loc.estimates, loc.truth, strict=True)]
     return {
         "building_seed": seed,
         "loc_converged_after_m": loc.converged_after_m,
@@ -148,7 +146,7 @@ def replay_localisation(run_dir: str | Path, config: RunConfig) -> dict[str, Any
         "loc_kidnapped": loc.kidnapped,
         "mcl_update_ms": _stats(loc.update_ms),
         "loc_errors_m": [round(e, 4) for e in loc.errors_m],
-        "loc_yaw_errors_rad": [round(e, 4) for e in yaw],
+        "loc_yaw_errors_rad": [round(e, 4) for e in loc.yaw_errors_rad],
     }
 
 

@@ -355,6 +355,7 @@ class LocalisationOutcome:
     converged_after_m: float | None = None
     rmse_m: float | None = None
     errors_m: list[float] = field(default_factory=list)
+    yaw_errors_rad: list[float] = field(default_factory=list)
     travelled_m: list[float] = field(default_factory=list)
     truth: list[np.ndarray] = field(default_factory=list)
     estimates: list[np.ndarray] = field(default_factory=list)
@@ -430,6 +431,7 @@ def localise(
         out.update_ms.append((time.perf_counter() - t0) * 1e3)
         err = float(np.hypot(*(estimate.pose[:2] - pose[:2])))
         out.errors_m.append(err)
+        out.yaw_errors_rad.append(abs(float(wrap_angle(estimate.pose[2] - pose[2]))))
         out.travelled_m.append(travelled)
         out.truth.append(pose.copy())
         out.estimates.append(np.asarray(estimate.pose, np.float64).copy())
@@ -452,8 +454,7 @@ def localise(
         if progress is not None:
             progress(step, f"localising · error {err:.2f} m")
     errors = np.asarray(out.errors_m)
-    yaw_errors = np.abs(wrap_angle(np.array([e[2] - t[2] for e, t in zip(out.estimates, out.truth, strict=True)])))
-    ok = (errors <= converged_within) & (yaw_errors <= converged_yaw_within)
+    ok = (errors <= converged_within) & (np.asarray(out.yaw_errors_rad) <= converged_yaw_within)
     first = _first_converged(ok, converged_frames)
     if first is not None:
         out.converged_after_m = float(out.travelled_m[first])
