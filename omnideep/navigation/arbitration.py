@@ -35,7 +35,9 @@ The :class:`Arbiter` runs a mission (a list of them) one frame at a time:
 5. **retry**: a failed stage, or a wrong end place where the attempt ended in one of the
    behavior's start places (no progress), is tried again ``retries`` times (a behavior
    tree's retry node): the stage starts afresh, after backing up along the way the robot
-   came when a stage failed; only then the behavior fails.
+   came when a stage failed; only then the behavior fails. A stage that fails where the
+   place recogniser already reports an end place the behavior did not start in goes to
+   the end check instead (``goal_check``).
 
 Each frame returns the command and a :class:`Report`; finished behaviors are listed in
 :attr:`Arbiter.results`.
@@ -161,6 +163,10 @@ class ArbiterConfig:
             that can take the robot into another place (not one that only carries it on,
             ``retry_from`` False) starts again where the robot stands. Timeouts and
             rejections are not retried. 0 turns it off.
+        goal_check: a stage that fails while the place recogniser reports one of the
+            behavior's end places (not one of its start places) does not fail the behavior:
+            the end check decides (a door traversal that "lost the door" once inside the
+            room; :meth:`Arbiter._stage_failed`).
     """
 
     place_window: int = 5
@@ -188,6 +194,7 @@ class ArbiterConfig:
     commit_frames: int = 20
     commit_distance: float = 0.4
     retries: int = 1
+    goal_check: bool = True
 
     def __post_init__(self) -> None:
         check_fields(
@@ -782,11 +789,11 @@ class Arbiter:
             assert back is not None
             return self._guarded(percept, "running", f"{stage.name}: {stuck}; backing up", back)
         if stuck is not None:
-            return self._failed(percept, f"{stage.name} failed: {stuck}", self._stage)
+            return self._stage_failed(percept, f"{stage.name} failed: {stuck}")
         out = stage.step(percept)
         if out.done:
             if out.failed:
-                return self._failed(percept, f"{stage.name} failed: {out.message}", self._stage)
+                return self._stage_failed(percept, f"{stage.name} failed: {out.message}")
             self._stage += 1
             if self._stage >= len(self._stages):
                 self._places.clear()  # the end check sees only frames from the end position
@@ -818,6 +825,29 @@ class Arbiter:
             )
             return self._guarded(percept, "avoiding", what, avoid)
         return self._guarded(percept, "running", out.message, out.command)
+
+    def _stage_failed(self, percept: Percept, message: str) -> tuple[Command, Report]:
+        """Step 5 for a failed stage: where the place recogniser already reports one of the
+        behavior's end places that is not one of its start places (``goal_check``), the
+        goal is reached whatever the stage says (a behavior tree's fallback whose first
+        child is the goal condition): the remaining stages are skipped and the end check
+        decides. Otherwise the stage is retried (:meth:`_failed`)."""
+        assert self._stages is not None
+        b = self.mission[self.index]
+        place = self.place
+        if (
+            self.config.goal_check
+            and b.end is not None
+            and place in b.end
+            and (b.start is None or place not in b.start)
+        ):
+            self._stage = len(self._stages)
+            self._drop_manoeuvres()
+            self._places.clear()  # the end check sees only frames from the end position
+            return self._report(
+                percept, "running", f"{message}; but {place} is reached: checking it", STOP
+            )
+        return self._failed(percept, message, self._stage)
 
     def _failed(
         self,

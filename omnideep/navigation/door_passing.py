@@ -37,7 +37,13 @@ localised, the sighting followed is the one nearest the EKF's predicted centre.
 crossed the door line); a traversal with ``back=True`` ("get out of the room") starts its
 EKF from that door, turned round (:meth:`DoorEKF.start_from`), instead of taking the most
 probable door in view: from inside a room with several doors, the most probable door is
-often an interior one, into another room.
+often an interior one, into another room. That EKF then runs on odometry alone, uncorrected
+by the posts seen from inside the room: their sightings there (the open leaf stands beside
+one post) pulled its door 0.6-0.8 m along the normal, past the real door line, in four of
+96 tuning buildings (20097, 20100, 20146, 20166), and the exit, ``exit_beyond`` past that
+line, ended across the corridor in the doorway opposite. The remembered door is the one the
+EKF triangulated on the way in (within 0.1 m of the true door in those four), and the
+odometry drifts a few centimetres in the few metres between.
 """
 
 from __future__ import annotations
@@ -448,7 +454,10 @@ class DoorTraversal:
             self._lost = 0
             self.held = False
             self._door_heading = float(wrap_angle(o[2] + s.centre))
-            state = self.ekf.update(o, (s.left, s.right)) if self.phase != "servo" else None
+            # A remembered door is not corrected by the posts seen from inside the room
+            # (module docstring, "the way back").
+            seen = None if self._from_memory else (s.left, s.right)
+            state = self.ekf.update(o, seen) if self.phase != "servo" else None
             posts = (s.left, s.right)
         if self.phase == "servo" and self._past_door(o):
             self._enter_exit(o, c.exit_past)

@@ -583,7 +583,9 @@ class _DoorAfter(DoorTraversal):
     def step(self, percept: Percept) -> StageOutput:
         if not self._handed_over:
             self._handed_over = True
-            self.expected = self.until.bearing
+            # Where the door is from here: on a retry the robot has turned and backed up
+            # since the condition fired.
+            self.expected = self.until.bearing_from(percept.odometry)
             self.ekf = self.until.ekf  # localised while driving past the door
         return super().step(percept)
 

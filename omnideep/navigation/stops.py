@@ -73,6 +73,16 @@ class UntilDoor:
         track_gate: a door is the same as last frame's within this bearing change, radians.
         max_turn: a door coming abreast while the robot turned more than this since the last
             frame is not counted, radians.
+        min_aperture: a sighting subtending less than this is not a door beside the robot,
+            radians: a door (0.9 m or wider) across a corridor (2.6 m at most) subtends 20 deg
+            or more; a run of two or three columns just above the threshold (tuning building
+            20086: 3 deg at 98 deg, probability 0.5) fired the condition, and the door passing
+            looked for it in vain.
+        confirm_frames: a door counts (and fires the condition) only once the door nearest
+            abreast on the side has been seen this many frames in a row (its bearing
+            following the odometry within ``track_gate``): a real door comes abreast from
+            ahead over several frames; a false sighting abreast for one frame (tuning
+            building 20025: 17 deg at 93 deg, no door there) fired the condition.
     """
 
     ahead = False
@@ -89,11 +99,15 @@ class UntilDoor:
         ekf: DoorEKFConfig | None = None,
         track_gate: float = math.radians(15.0),
         max_turn: float = math.radians(4.0),
+        min_aperture: float = math.radians(12.0),
+        confirm_frames: int = 3,
     ) -> None:
         if side not in ("left", "right", "any"):
             raise ValueError(f"UntilDoor.side must be 'left', 'right' or 'any', got {side!r}")
         if ordinal < 1:
             raise ValueError(f"UntilDoor.ordinal must be >= 1, got {ordinal}")
+        if confirm_frames < 1:
+            raise ValueError(f"UntilDoor.confirm_frames must be >= 1, got {confirm_frames}")
         self.side = side
         self.ordinal = ordinal
         self.tolerance = tolerance
@@ -103,6 +117,8 @@ class UntilDoor:
         self.ekf_config = ekf or DoorEKFConfig()
         self.track_gate = track_gate
         self.max_turn = max_turn
+        self.min_aperture = min_aperture
+        self.confirm_frames = confirm_frames
         where = "" if side == "any" else f" on the {side}"
         self.description = f"until door {ordinal}{where}"
         self.reset()
@@ -111,12 +127,14 @@ class UntilDoor:
         self.axis = 0.0
         self.count = 0
         self.bearing: float | None = None
+        self._fired: tuple[np.ndarray, DoorSighting] | None = None  # (odometry, door) at firing
         self._prev: bool | None = None
         self._last_count_at: np.ndarray | None = None
         self._last_odom: np.ndarray | None = None
         self.ekf = DoorEKF(self.ekf_config)
         self._tracked: float | None = None
         self._tracked_yaw = 0.0
+        self._track_age = 0  # frames in a row the tracked door has been seen
 
     def _track(self, percept: Percept, sightings: list[DoorSighting]) -> None:
         """Feed the EKF with the door on the side nearest abreast."""
@@ -131,42 +149,50 @@ class UntilDoor:
             key=lambda s: min(abs(float(wrap_angle(s.centre - sg * math.pi / 2))) for sg in signs),
             default=None,
         )
+        same = False
         if self._tracked is not None:
             expected = float(wrap_angle(self._tracked - (yaw - self._tracked_yaw)))
-            if (
-                chosen is None
-                or abs(float(wrap_angle(chosen.centre - expected))) >= self.track_gate
-            ):
+            same = (
+                chosen is not None
+                and abs(float(wrap_angle(chosen.centre - expected))) < self.track_gate
+            )
+            if not same:
                 self.ekf.reset()
+        self._track_age = 0 if chosen is None else (self._track_age + 1 if same else 1)
         self._tracked = None if chosen is None else chosen.centre
         self._tracked_yaw = yaw
         self.ekf.update(percept.odometry, None if chosen is None else (chosen.left, chosen.right))
 
-    def _abreast(self, percept: Percept) -> tuple[float, float] | None:
-        """``(bearing, lead)`` of the door nearest the side's azimuth within the tolerance;
-        ``lead`` is how far it has moved past that azimuth towards the back (radians,
+    def _abreast(self, percept: Percept) -> tuple[DoorSighting, float] | None:
+        """``(sighting, lead)`` of the door nearest the side's azimuth within the tolerance;
+        ``lead`` is how far its centre has moved past that azimuth towards the back (radians,
         negative while still ahead)."""
         if percept.door_prob is None:
             return None
         targets = {"left": [1.0], "right": [-1.0], "any": [1.0, -1.0]}[self.side]
         best = None
-        sightings = door_sightings(
-            percept.door_prob,
-            percept.door_azimuth,
-            threshold=self.threshold,
-            state=percept.door_state,
-        )
+        sightings = [
+            s
+            for s in door_sightings(
+                percept.door_prob,
+                percept.door_azimuth,
+                threshold=self.threshold,
+                state=percept.door_state,
+            )
+            if s.aperture >= self.min_aperture
+        ]
         self._track(percept, sightings)
         for s in sightings:
             for sign in targets:
                 lead = sign * float(wrap_angle(s.centre - self.axis - sign * math.pi / 2))
                 if abs(lead) <= self.tolerance and (best is None or abs(lead) < abs(best[1])):
-                    best = (s.centre, lead)
+                    best = (s, lead)
         return best
 
     def update(self, percept: Percept) -> bool:
         seen = self._abreast(percept)
-        now = seen is not None
+        # A door counts once it has been followed for ``confirm_frames`` frames in a row.
+        now = seen is not None and self._track_age >= self.confirm_frames
         odom = np.asarray(percept.odometry, np.float64)
         turning = (
             self._last_odom is not None
@@ -186,10 +212,32 @@ class UntilDoor:
                 self.count += 1
                 self._last_count_at = odom
         # Fire once the counted door is abreast (its centre at, or just past, the side's azimuth).
-        if self.count >= self.ordinal and seen is not None and seen[1] >= -self.fire_tolerance:
-            self.bearing = seen[0]
+        if self.count >= self.ordinal and now and seen is not None and seen[1] >= -self.fire_tolerance:
+            self.bearing = seen[0].centre
+            self._fired = (odom.copy(), seen[0])
             return True
         return False
+
+    def bearing_from(self, odometry: np.ndarray) -> float | None:
+        """The bearing of the door the condition fired at, seen from ``odometry`` (robot
+        frame, radians; None before it fired): where the EKF has localised the door, the
+        bisector of its predicted posts; else the door's centre placed at firing, at the range
+        its aperture gives for a door of the EKF's width prior, seen from the robot's pose now.
+        A door passing that starts again after backing up (``ArbiterConfig.retries``) looks
+        for the door there, not at the bearing it had where the condition fired."""
+        if self._fired is None:
+            return None
+        o = np.asarray(odometry, np.float64)
+        posts = self.ekf.predicted_bearings(o) if self.ekf.initialized else None
+        if posts is not None:
+            return DoorSighting(posts[0], posts[1], 1.0).centre
+        at, door = self._fired
+        half = min(max(door.aperture / 2.0, 1e-3), math.pi / 2 - 1e-3)
+        distance = self.ekf_config.width_prior / 2.0 / math.tan(half)
+        heading = float(at[2]) + door.centre
+        x = float(at[0]) + distance * math.cos(heading) - float(o[0])
+        y = float(at[1]) + distance * math.sin(heading) - float(o[1])
+        return float(wrap_angle(math.atan2(y, x) - float(o[2])))
 
 
 def free_run_ahead(

@@ -381,3 +381,22 @@ def test_laser_hits_are_not_grown_while_threading_a_doorway():
 
     assert status(Threading(frames=10)) == "running"
     assert status(Scripted(frames=10)) == "avoiding"
+
+
+def test_a_stage_failing_where_the_end_place_is_reached_goes_to_the_end_check():
+    """A door traversal that loses the door once inside the room: the place recogniser says
+    room (an end place, not a start place), so the end check decides, not the stage."""
+    b = TripletBehavior("enter", ("corridor",), lambda: [Scripted(2, fail=True)], ("room",))
+    arbiter = Arbiter([b], ArbiterConfig(verify_frames=1, look_frames=0, retries=1))
+    reports = run(arbiter, [frame(0.2 * k, place="room" if k else "corridor") for k in range(8)])
+    (result,) = arbiter.results
+    assert result.status == "succeeded" and result.end_place == "room" and not result.retried
+    assert any("room is reached" in r.message for _, r in reports)
+    # Failing in a start place is retried, then fails; goal_check False restores that for room.
+    for place, check in (("corridor", True), ("room", False)):
+        arbiter = Arbiter(
+            [b], ArbiterConfig(verify_frames=1, look_frames=0, retries=1, goal_check=check)
+        )
+        run(arbiter, [frame(0.2 * k, place=place if k else "corridor") for k in range(12)])
+        (result,) = arbiter.results
+        assert result.status == "failed" and len(result.retried) == 1

@@ -329,3 +329,23 @@ def test_near_the_door_line_the_robot_steers_along_the_ekf_normal_not_the_bisect
         else:
             assert abs(out.command.w) < 0.05 and out.command.v > 0.2, out
             assert "normal" in out.message
+
+
+def test_the_remembered_door_is_not_pulled_by_the_posts_seen_from_inside_the_room():
+    """Going back through a remembered door, the EKF starts from it and runs on odometry: a
+    sighting wider than the door (the open leaf beside a post) does not move it (tuning
+    buildings 20097, 20100, 20146, 20166 had it 0.6-0.8 m along the normal, and the exit
+    ended across the corridor)."""
+    az = panorama_azimuths(256)
+    memory = DoorMemory()
+    memory.record(np.array([1.0, 0.0, math.pi]), 1.0)  # crossed towards -x on the way in
+    stage = DoorTraversal(bearing=None, memory=memory, back=True)
+    stage.reset()
+    at = np.array([0.0, 0.4, 0.0])  # 0.4 m off the normal: turns to the door first
+    wide = _door_columns(math.radians(30), math.radians(-70), az)  # true: 6 and -42 deg
+    for k in range(10):
+        stage.step(Percept(time=0.2 * k, odometry=at, door_prob=wide, door_azimuth=az))
+    assert stage.phase in ("rotate", "servo") and stage.ekf.initialized
+    door = stage.ekf.door_in_odom(at)
+    assert np.allclose(door[:2], [1.0, 0.0], atol=0.02)
+    assert abs(wrap_angle(door[2])) < 0.02

@@ -56,3 +56,43 @@ def test_until_place_holds_for_any_of_several_places():
     assert not stop.update(_percept("corridor"))
     with pytest.raises(ValueError, match="kitchen"):
         UntilPlace(("doorway", "kitchen"))
+
+
+def _door_percept(doors: list[tuple[float, float]], odometry=(0.0, 0.0, 0.0)) -> Percept:
+    """A percept whose door columns cover each ``(centre, aperture)`` (radians)."""
+    from omnideep.navigation.perception import panorama_azimuths
+
+    az = panorama_azimuths(256)
+    prob = np.zeros(256)
+    for centre, aperture in doors:
+        prob[np.abs(np.angle(np.exp(1j * (az - centre)))) <= aperture / 2] = 0.9
+    return Percept(
+        time=0.0, odometry=np.asarray(odometry, float), door_prob=prob, door_azimuth=az
+    )
+
+
+def test_until_door_counts_a_door_followed_for_frames_and_finds_it_again_from_elsewhere():
+    """A run of columns subtending 3 deg abreast is no door beside the robot (tuning building
+    20086), nor is a door seen abreast for one frame (20025); a door followed for
+    ``confirm_frames`` frames fires, and is looked for, after the robot moved, where it is."""
+    import math
+
+    from omnideep.navigation.door_ekf import DoorEKFConfig
+    from omnideep.navigation.stops import UntilDoor
+
+    stop = UntilDoor("left", confirm_frames=3)
+    # A door 1 m to the left: its aperture for the EKF's width prior.
+    width = DoorEKFConfig().width_prior
+    door = (math.radians(90), 2 * math.atan(width / 2))
+    sliver = (math.radians(90), math.radians(3))
+    frames = [[], [sliver], [sliver], [sliver], [sliver], [], [door], [], [door], [door]]
+    assert not any(stop.update(_door_percept(f)) for f in frames)
+    assert stop.count == 0 and stop.bearing_from(np.zeros(3)) is None
+    assert stop.update(_door_percept([door]))  # the third frame in a row
+    assert stop.count == 1 and not stop.ekf.initialized
+    assert stop.bearing_from(np.zeros(3)) == pytest.approx(math.radians(90), abs=math.radians(2))
+    # Backed up 0.5 m and turned 0.5 rad left: the door is at atan2(1, 0.5) - 0.5.
+    seen = stop.bearing_from(np.array([-0.5, 0.0, 0.5]))
+    assert seen == pytest.approx(math.atan2(1.0, 0.5) - 0.5, abs=math.radians(3))
+    with pytest.raises(ValueError, match="confirm_frames"):
+        UntilDoor("left", confirm_frames=0)
