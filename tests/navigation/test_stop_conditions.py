@@ -1,13 +1,20 @@
-"""Stop conditions: "until the end" of a corridor is a wall ahead or the corridor opening into a hall."""
+"""Stop conditions: "until the end" of a corridor is a wall ahead or the corridor opening into a hall;
+"until door N" counts doors followed for frames, and the door stage finds its door again."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
 from omnideep.classes import PLACE
-from omnideep.navigation.perception import Percept
-from omnideep.navigation.stops import FirstOf, UntilPlace, UntilWall
+from omnideep.navigation.command import DEFAULT_LIMITS
+from omnideep.navigation.door_ekf import DoorEKFConfig
+from omnideep.navigation.door_passing import DoorPassingConfig
+from omnideep.navigation.missions import _DoorAfter
+from omnideep.navigation.perception import Percept, panorama_azimuths
+from omnideep.navigation.stops import FirstOf, UntilDoor, UntilPlace, UntilWall
 
 
 def _percept(place: str, free: np.ndarray | None = None) -> Percept:
@@ -60,8 +67,6 @@ def test_until_place_holds_for_any_of_several_places():
 
 def _door_percept(doors: list[tuple[float, float]], odometry=(0.0, 0.0, 0.0)) -> Percept:
     """A percept whose door columns cover each ``(centre, aperture)`` (radians)."""
-    from omnideep.navigation.perception import panorama_azimuths
-
     az = panorama_azimuths(256)
     prob = np.zeros(256)
     for centre, aperture in doors:
@@ -75,10 +80,6 @@ def test_until_door_counts_a_door_followed_for_frames_and_finds_it_again_from_el
     """A run of columns subtending 3 deg abreast is no door beside the robot (tuning building
     20086), nor is a door seen abreast for one frame (20025); a door followed for
     ``confirm_frames`` frames fires, and is looked for, after the robot moved, where it is."""
-    import math
-
-    from omnideep.navigation.door_ekf import DoorEKFConfig
-    from omnideep.navigation.stops import UntilDoor
 
     stop = UntilDoor("left", confirm_frames=3)
     # A door 1 m to the left: its aperture for the EKF's width prior.
@@ -96,3 +97,19 @@ def test_until_door_counts_a_door_followed_for_frames_and_finds_it_again_from_el
     assert seen == pytest.approx(math.atan2(1.0, 0.5) - 0.5, abs=math.radians(3))
     with pytest.raises(ValueError, match="confirm_frames"):
         UntilDoor("left", confirm_frames=0)
+
+
+def test_a_door_passing_after_until_door_looks_for_the_door_from_where_the_robot_is():
+    """The door stage of "enter the first room on the left" takes the door from the
+    condition that stopped the corridor following, seen from the robot's pose when it starts
+    (on a retry: after turning and backing up), not at the bearing it had when it fired."""
+
+    stop = UntilDoor("left", confirm_frames=1)
+    door = (math.radians(90), 2 * math.atan(DoorEKFConfig().width_prior / 2))  # 1 m away
+    assert not stop.update(_door_percept([]))
+    assert stop.update(_door_percept([door]))
+    stage = _DoorAfter(stop, DoorPassingConfig(), DEFAULT_LIMITS)
+    stage.reset()
+    moved = np.array([-0.5, 0.0, 0.5])
+    stage.step(_door_percept([], odometry=moved))
+    assert stage.expected == pytest.approx(math.atan2(1.0, 0.5) - 0.5, abs=math.radians(3))
