@@ -38,12 +38,12 @@ crossed the door line); a traversal with ``back=True`` ("get out of the room") s
 EKF from that door, turned round (:meth:`DoorEKF.start_from`), instead of taking the most
 probable door in view: from inside a room with several doors, the most probable door is
 often an interior one, into another room. That EKF then runs on odometry alone, uncorrected
-by the posts seen from inside the room: their sightings there (the open leaf stands beside
-one post) pulled its door 0.6-0.8 m along the normal, past the real door line, in four of
-96 tuning buildings (20097, 20100, 20146, 20166), and the exit, ``exit_beyond`` past that
-line, ended across the corridor in the doorway opposite. The remembered door is the one the
-EKF triangulated on the way in (within 0.1 m of the true door in those four), and the
-odometry drifts a few centimetres in the few metres between.
+by the posts seen from inside the room: corrected by their sightings there, its door moved
+0.6-0.8 m along the normal, past the real door line, in four of the tuning buildings
+20096-20191 (20097, 20100, 20146, 20166), and the exit, ``exit_beyond`` past that line,
+ended across the corridor in the doorway opposite. The
+remembered door is the one the EKF triangulated on the way in (0.08 m from the true door in
+20100), and the odometry drifts a few centimetres in the few metres between.
 """
 
 from __future__ import annotations

@@ -212,7 +212,7 @@ class UntilDoor:
                 self.count += 1
                 self._last_count_at = odom
         # Fire once the counted door is abreast (its centre at, or just past, the side's azimuth).
-        if self.count >= self.ordinal and now and seen is not None and seen[1] >= -self.fire_tolerance:
+        if now and seen is not None and self.count >= self.ordinal and seen[1] >= -self.fire_tolerance:
             self.bearing = seen[0].centre
             self._fired = (odom.copy(), seen[0])
             return True

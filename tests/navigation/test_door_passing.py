@@ -333,9 +333,8 @@ def test_near_the_door_line_the_robot_steers_along_the_ekf_normal_not_the_bisect
 
 def test_the_remembered_door_is_not_pulled_by_the_posts_seen_from_inside_the_room():
     """Going back through a remembered door, the EKF starts from it and runs on odometry: a
-    sighting wider than the door (the open leaf beside a post) does not move it (tuning
-    buildings 20097, 20100, 20146, 20166 had it 0.6-0.8 m along the normal, and the exit
-    ended across the corridor)."""
+    sighting wider than the door does not move it (tuning buildings 20097, 20100, 20146 and
+    20166 had it 0.6-0.8 m along the normal, and the exit ended across the corridor)."""
     az = panorama_azimuths(256)
     memory = DoorMemory()
     memory.record(np.array([1.0, 0.0, math.pi]), 1.0)  # crossed towards -x on the way in
