@@ -164,7 +164,9 @@ class ArbiterConfig:
             ``retry_from`` False) starts again where the robot stands. Timeouts and
             rejections are not retried. 0 turns it off.
         goal_check: a stage that fails while the place recogniser reports one of the
-            behavior's end places (not one of its start places) does not fail the behavior:
+            behavior's end places (neither one of its start places nor the place the
+            behavior started in: "traverse the doorway" starts anywhere and may end in a
+            corridor, so a corridor is no progress from a corridor) does not fail the behavior:
             the end check decides (a door traversal that "lost the door" once inside the
             room; :meth:`Arbiter._stage_failed`).
     """
@@ -828,8 +830,8 @@ class Arbiter:
 
     def _stage_failed(self, percept: Percept, message: str) -> tuple[Command, Report]:
         """Step 5 for a failed stage: where the place recogniser already reports one of the
-        behavior's end places that is not one of its start places (``goal_check``), the
-        goal is reached whatever the stage says (a behavior tree's fallback whose first
+        behavior's end places that is neither one of its start places nor the place it
+        started in (``goal_check``), the goal is reached whatever the stage says (a behavior tree's fallback whose first
         child is the goal condition): the remaining stages are skipped and the end check
         decides. Otherwise the stage is retried (:meth:`_failed`)."""
         assert self._stages is not None
@@ -839,6 +841,7 @@ class Arbiter:
             self.config.goal_check
             and b.end is not None
             and place in b.end
+            and place != self._start_place
             and (b.start is None or place not in b.start)
         ):
             self._stage = len(self._stages)

@@ -392,6 +392,11 @@ def test_a_stage_failing_where_the_end_place_is_reached_goes_to_the_end_check():
     (result,) = arbiter.results
     assert result.status == "succeeded" and result.end_place == "room" and not result.retried
     assert any("room is reached" in r.message for _, r in reports)
+    # Starting anywhere, failing in the place it started in is no progress either.
+    anywhere = TripletBehavior("traverse", None, lambda: [Scripted(2, fail=True)], ("corridor",))
+    arbiter = Arbiter([anywhere], ArbiterConfig(verify_frames=1, look_frames=0, retries=1))
+    run(arbiter, [frame(0.2 * k) for k in range(12)])
+    assert arbiter.results[0].status == "failed" and len(arbiter.results[0].retried) == 1
     # Failing in a start place is retried, then fails; goal_check False restores that for room.
     for place, check in (("corridor", True), ("room", False)):
         arbiter = Arbiter(
