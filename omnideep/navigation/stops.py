@@ -9,8 +9,9 @@ holds) and queries one perception module:
   frame, 0 unless the running behavior sets it: corridor following sets the corridor's axis
   as last seen while the robot was well aligned, so the skewed free space at a corridor's
   end, which turns the robot, does not hide the last door); a door abreast at activation is not counted, nor one that comes abreast while the robot
-  turns, and two counts need ``min_separation`` metres of travel between them. :attr:`UntilDoor.bearing` is the door's
-  bearing when the condition fired, and :attr:`UntilDoor.ekf` a door EKF
+  turns, and two counts need ``min_separation`` metres of travel between them.
+  :meth:`UntilDoor.bearing_from` is the bearing of the door it fired at, from any later
+  pose, and :attr:`UntilDoor.ekf` a door EKF
   (:class:`omnideep.navigation.door_ekf.DoorEKF`) that tracked that door while the robot
   drove past it (the thesis's "move until aligned using the EKF's estimate"): the hand-over
   to door passing.
@@ -126,7 +127,6 @@ class UntilDoor:
     def reset(self) -> None:
         self.axis = 0.0
         self.count = 0
-        self.bearing: float | None = None
         self._fired: tuple[np.ndarray, DoorSighting] | None = None  # (odometry, door) at firing
         self._prev: bool | None = None
         self._last_count_at: np.ndarray | None = None
@@ -213,7 +213,6 @@ class UntilDoor:
                 self._last_count_at = odom
         # Fire once the counted door is abreast (its centre at, or just past, the side's azimuth).
         if now and seen is not None and self.count >= self.ordinal and seen[1] >= -self.fire_tolerance:
-            self.bearing = seen[0].centre
             self._fired = (odom.copy(), seen[0])
             return True
         return False
