@@ -16,7 +16,7 @@ import numpy as np
 
 from omnideep.runtime.config import RunConfig
 
-__all__ = ["TARGETS", "bench_runs", "localisation_figures", "summarise"]
+__all__ = ["TARGETS", "bench_runs", "kidnap_frame", "localisation_figures", "summarise"]
 
 #: Target per figure: (comparison, value).
 TARGETS: dict[str, tuple[str, float]] = {
@@ -34,6 +34,13 @@ TARGETS: dict[str, tuple[str, float]] = {
 def _median(values: Sequence[float | None]) -> float | None:
     v = [x for x in values if x is not None]
     return float(np.median(v)) if v else None
+
+
+def kidnap_frame(index: int, steps: int) -> int | None:
+    """The frame of the localisation drive at which building ``index`` of a benchmark is
+    kidnapped: halfway in every second building (odd ``index``), None in the others and in
+    drives of fewer than 20 frames."""
+    return steps // 2 if index % 2 == 1 and steps >= 20 else None
 
 
 def localisation_figures(runs: Sequence[dict[str, Any]]) -> dict[str, float | None]:
@@ -98,8 +105,9 @@ def bench_runs(
         raise ValueError(f"buildings must be >= 1, got {buildings}")
     runs = []
     for k in range(buildings):
-        kidnap = config.localisation_steps // 2 if k % 2 == 1 and config.localisation_steps >= 20 else None
-        cfg = dataclasses.replace(config, seed=first_seed + k, kidnap_at=kidnap)
+        cfg = dataclasses.replace(
+            config, seed=first_seed + k, kidnap_at=kidnap_frame(k, config.localisation_steps)
+        )
         metrics = run_job(cfg, Path(out) / f"building-{k:03d}")
         runs.append(metrics)
         if progress is not None:

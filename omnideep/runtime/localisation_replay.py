@@ -106,6 +106,7 @@ def replay_localisation(run_dir: str | Path, config: RunConfig) -> dict[str, Any
     from omnideep.mapping.inverse_sensor import InverseSensorConfig
     from omnideep.mapping.mcl import MonteCarloLocalizer
     from omnideep.navigation.avoidance import ObstacleAvoidance
+    from omnideep.runtime.benchmark import kidnap_frame
     from omnideep.runtime.job import _stats, build_perception
     from omnideep.runtime.loop import World, localise, map_spec
     from omnideep.runtime.path_drive import RouteReplay
@@ -118,7 +119,7 @@ def replay_localisation(run_dir: str | Path, config: RunConfig) -> dict[str, Any
     spec = map_spec(building, config.map_resolution)
     run = read_recorded_run(run_dir, spec.shape)
     steps = config.localisation_steps
-    kidnap_at = steps // 2 if run.index % 2 == 1 and steps >= 20 else None
+    kidnap_at = kidnap_frame(run.index, steps)
     world = World(building, Simulator(building, config.rig, nthreads=1), np.random.default_rng([seed, 7, 1]))
     known_free = run.occupancy < 0.5
 
