@@ -23,7 +23,7 @@ import numpy as np
 
 from omnideep.runtime.config import RunConfig
 
-__all__ = ["run_job", "build_perception"]
+__all__ = ["run_job", "build_perception", "localisation_phase"]
 
 
 def build_perception(config: RunConfig, building: Any) -> Any:
@@ -58,6 +58,69 @@ def build_perception(config: RunConfig, building: Any) -> Any:
     )
 
 
+def localisation_phase(
+    config: RunConfig,
+    world: Any,
+    perception: Any,
+    occupancy: np.ndarray,
+    known_free: np.ndarray,
+    spec: Any,
+    trajectory: Any,
+    inverse_sensor: Any,
+    progress: Callable[[int, str], None] | None = None,
+) -> tuple[Any, str]:
+    """The job's global localisation on a map, from a new unknown start.
+
+    Args:
+        config: the run config (``mcl``, ``particles``, the drive, convergence and
+            ``kidnap_at``; its ``seed`` seeds the particle filter).
+        world: the simulated robot (:class:`omnideep.runtime.loop.World`); its generator
+            draws the start.
+        perception: frames to percepts.
+        occupancy: ``(rows, cols)`` the map's occupancy probabilities.
+        known_free: ``(rows, cols)`` bool, the map's known free cells: the new start (and
+            the kidnap) lie there, since a robot put where it never mapped cannot match its
+            view against the map.
+        spec: the map's grid (:class:`omnideep.mapping.occupancy.GridSpec`).
+        trajectory: ``(T, 3)`` the mission's poses, the route the ``path`` drive replays.
+        inverse_sensor: the local grids' inverse sensor model.
+        progress: called with ``(step, status line)`` each frame.
+
+    Returns:
+        The :class:`omnideep.runtime.loop.LocalisationOutcome`, and the drive it used:
+        ``"path"`` (the mission's route replayed) or ``"wander"`` (also for a route of one
+        pose).
+    """
+    from omnideep.mapping.mcl import MonteCarloLocalizer
+    from omnideep.navigation.avoidance import ObstacleAvoidance
+    from omnideep.runtime.loop import localise, start_pose_random
+    from omnideep.runtime.path_drive import RouteReplay
+
+    mcl_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 11]))
+    localizer = MonteCarloLocalizer(
+        occupancy, spec, dataclasses.replace(config.mcl, num_particles=config.particles), rng=mcl_rng
+    )
+
+    def mapped(xy: np.ndarray) -> np.ndarray:
+        j, i, inside = spec.cell_of(xy)
+        return inside & known_free[j, i]
+
+    drive = None
+    if config.localisation_drive == "path" and len(trajectory) > 1:
+        drive = RouteReplay(np.asarray(trajectory), config.localisation_steps)
+    start = start_pose_random(world, mapped) if drive is None else drive.start(world.rng, mapped)
+    nav = config.navigation
+    outcome = localise(
+        world, perception, localizer, ObstacleAvoidance(nav.avoidance, nav.limits),
+        start=start, rig=config.rig, drive=drive, rate_hz=config.rate_hz,
+        steps=config.localisation_steps, speed=config.localisation_speed,
+        converged_within=config.converged_within, converged_frames=config.converged_frames,
+        converged_yaw_within=config.converged_yaw_within,
+        kidnap_at=config.kidnap_at, mapped=mapped, inverse_sensor=inverse_sensor, progress=progress,
+    )
+    return outcome, ("path" if drive is not None else "wander")
+
+
 def _stats(values: list[float]) -> dict[str, float | None]:
     if not values:
         return {"median": None, "p90": None}
@@ -85,7 +148,6 @@ def run_job(
     from omnideep.io import atomic_write_text
     from omnideep.mapping.inverse_sensor import InverseSensorConfig
     from omnideep.mapping.mcap_log import McapLog
-    from omnideep.mapping.mcl import MonteCarloLocalizer
     from omnideep.mapping.nav2 import write_nav2_map
     from omnideep.mapping.occupancy import (
         OccupancyConfig,
@@ -100,17 +162,13 @@ def run_job(
         write_png,
     )
     from omnideep.mapping.semantic_map import SemanticMap, semantic_accuracy
-    from omnideep.navigation.avoidance import ObstacleAvoidance
     from omnideep.navigation.missions import navigator
     from omnideep.runtime.loop import (
         World,
-        localise,
         map_spec,
         run_mission,
         start_pose,
-        start_pose_random,
     )
-    from omnideep.runtime.path_drive import RouteReplay
     from omnideep.sim.building import generate_building
     from omnideep.sim.simulator import Simulator
 
@@ -144,27 +202,9 @@ def run_job(
         probs = occupancy.probabilities()
         log.grid(mission.steps / config.rate_hz, probs, spec)
         # Global localisation on the map just built, from a new unknown start.
-        mcl_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 11]))
-        localizer = MonteCarloLocalizer(probs, spec, dataclasses.replace(config.mcl, num_particles=config.particles), rng=mcl_rng)
-        # The new start (and the kidnap) lie where the map knows free floor: a robot put
-        # where it never mapped cannot match its view against the map.
-        known_free = occupancy.free_mask()
-
-        def mapped(xy: np.ndarray) -> np.ndarray:
-            j, i, inside = spec.cell_of(xy)
-            return inside & known_free[j, i]
-
-        drive = None
-        if config.localisation_drive == "path" and len(mission.trajectory) > 1:
-            drive = RouteReplay(np.asarray(mission.trajectory), config.localisation_steps)
-        loc_start = start_pose_random(world, mapped) if drive is None else drive.start(world.rng, mapped)
-        loc = localise(
-            world, perception, localizer, ObstacleAvoidance(nav.avoidance, nav.limits),
-            start=loc_start, rig=config.rig, drive=drive, rate_hz=config.rate_hz,
-            steps=config.localisation_steps, speed=config.localisation_speed,
-            converged_within=config.converged_within, converged_frames=config.converged_frames,
-            converged_yaw_within=config.converged_yaw_within,
-            kidnap_at=config.kidnap_at, mapped=mapped, inverse_sensor=near, progress=tick("localisation", config.localisation_steps),
+        loc, drive = localisation_phase(
+            config, world, perception, probs, occupancy.free_mask(), spec, mission.trajectory, near,
+            progress=tick("localisation", config.localisation_steps),
         )
         for k, (truth, est) in enumerate(zip(loc.truth, loc.estimates, strict=True)):
             t = (mission.steps + k) / config.rate_hz
@@ -219,7 +259,7 @@ def run_job(
         "mcl_update_ms": _stats(loc.update_ms),
         "loc_kidnapped": loc.kidnapped,
         "particles": config.particles,
-        "localisation_drive": "path" if drive is not None else "wander",
+        "localisation_drive": drive,
         "steps": mission.steps,
         "distance_m": mission.distance_m,
         "events": mission.events,

@@ -3,10 +3,10 @@
 A building directory of ``omnideep bench run`` (``building-NNN``) holds what its mission
 left: the occupancy map it built (the last ``/map`` grid of ``run.mcap``, in percent) and
 the mission's poses (``/pose``). :func:`replay_localisation` runs only the localisation
-phase of :func:`omnideep.runtime.job.run_job` there, with the run config given (its
-``mcl`` settings, perception and drive): a new start on the recorded route, the route
-replayed, and a kidnap halfway in every second building as :func:`omnideep.runtime.benchmark.bench_runs`
-does. Localiser settings can so be compared over a hundred buildings in minutes (about 6 s
+phase of :func:`omnideep.runtime.job.run_job` there (:func:`omnideep.runtime.job.localisation_phase`),
+with the run config given (its ``mcl`` settings, perception and drive): a new start on the
+recorded route, the route replayed, and a kidnap halfway in every second building as
+:func:`omnideep.runtime.benchmark.bench_runs` does. Localiser settings can so be compared over a hundred buildings in minutes (about 6 s
 a building on one core, against a minute or more for the mission).
 
 Departures from the job, which make a replay's figures comparable with other replays of the
@@ -104,12 +104,9 @@ def replay_localisation(run_dir: str | Path, config: RunConfig) -> dict[str, Any
         ``loc_yaw_errors_rad`` per frame.
     """
     from omnideep.mapping.inverse_sensor import InverseSensorConfig
-    from omnideep.mapping.mcl import MonteCarloLocalizer
-    from omnideep.navigation.avoidance import ObstacleAvoidance
     from omnideep.runtime.benchmark import kidnap_frame
-    from omnideep.runtime.job import _stats, build_perception
-    from omnideep.runtime.loop import World, localise, map_spec
-    from omnideep.runtime.path_drive import RouteReplay
+    from omnideep.runtime.job import _stats, build_perception, localisation_phase
+    from omnideep.runtime.loop import World, map_spec
     from omnideep.sim.building import generate_building
     from omnideep.sim.simulator import Simulator
 
@@ -118,27 +115,11 @@ def replay_localisation(run_dir: str | Path, config: RunConfig) -> dict[str, Any
     building = generate_building(config.building, seed=seed, style=config.style)
     spec = map_spec(building, config.map_resolution)
     run = read_recorded_run(run_dir, spec.shape)
-    steps = config.localisation_steps
-    kidnap_at = kidnap_frame(run.index, steps)
+    config = dataclasses.replace(config, kidnap_at=kidnap_frame(run.index, config.localisation_steps))
     world = World(building, Simulator(building, config.rig, nthreads=1), np.random.default_rng([seed, 7, 1]))
-    known_free = run.occupancy < 0.5
-
-    def mapped(xy: np.ndarray) -> np.ndarray:
-        j, i, inside = spec.cell_of(xy)
-        return inside & known_free[j, i]
-
-    localizer = MonteCarloLocalizer(
-        run.occupancy, spec, dataclasses.replace(config.mcl, num_particles=config.particles),
-        rng=np.random.default_rng(np.random.SeedSequence([seed, 11])),
-    )
-    drive = RouteReplay(run.trajectory, steps)
-    nav = config.navigation
-    loc = localise(
-        world, build_perception(config, building), localizer, ObstacleAvoidance(nav.avoidance, nav.limits),
-        start=drive.start(world.rng, mapped), rig=config.rig, drive=drive, rate_hz=config.rate_hz, steps=steps,
-        speed=config.localisation_speed, converged_within=config.converged_within,
-        converged_frames=config.converged_frames, converged_yaw_within=config.converged_yaw_within,
-        kidnap_at=kidnap_at, mapped=mapped, inverse_sensor=InverseSensorConfig(max_range=config.map_max_range),
+    loc, _ = localisation_phase(
+        config, world, build_perception(config, building), run.occupancy, run.occupancy < 0.5, spec,
+        run.trajectory, InverseSensorConfig(max_range=config.map_max_range),
     )
     return {
         "building_seed": seed,
