@@ -67,6 +67,7 @@ from omnideep.navigation.command import (
     saturate,
 )
 from omnideep.navigation.footprint import grid_obstacles, guard_command, sonar_echoes
+from omnideep.navigation.legs import leg_gaps, scan_legs
 from omnideep.navigation.perception import FreeSpaceMemory, Percept
 from omnideep.navigation.recovery import PathHistory, Retreat, RetreatConfig
 from omnideep.navigation.safety import SafetyConfig, SafetySupervisor
@@ -126,6 +127,9 @@ class ArbiterConfig:
         stuck_radius: metres.
         narrow_laser_inflate: the laser's hits are grown by this (instead of 0.08 m) while
             the stage threads a doorway (``narrow``), metres.
+        leg_gaps: with ``laser_safety``, the gaps between furniture legs in the scan
+            (:mod:`omnideep.navigation.legs`: a table top or a chair seat overhangs them) are
+            marked as obstacles too, except while the stage threads a doorway.
         bump_frames: a forward command the odometry did not follow (the robot is held
             against something it does not see: a table top above the laser, beyond where the
             floor-only view puts it) marks an obstacle just ahead of where the robot stood,
@@ -185,6 +189,7 @@ class ArbiterConfig:
     stuck_radius: float = 0.25
     bump_frames: int = 150
     narrow_laser_inflate: float = 0.02
+    leg_gaps: bool = True
     recoveries: int = 1
     retreat_distance: float = 0.5
     look_frames: int = 60
@@ -710,6 +715,12 @@ class Arbiter:
                     # Threading a doorway, the frame's hits are not grown (no overhang
                     # there): grown, they closed 0.9 m doors to the narrow strip.
                     inflate=self.config.narrow_laser_inflate if threading else 0.08,
+                    gaps=None if threading or not self.config.leg_gaps else leg_gaps(
+                        scan_legs(
+                            percept.laser, percept.laser_azimuth,
+                            mount_x=percept.laser_mount_x, max_range=percept.laser_max_range,
+                        )
+                    ),
                 ),
             )
         if self._memory is not None and percept.free is not None:

@@ -291,9 +291,11 @@ def with_laser_obstacles(
     mount_x: float = 0.0,
     max_range: float = math.inf,
     inflate: float = 0.08,
+    gaps: np.ndarray | None = None,
 ) -> np.ndarray:
     """The bird's-eye grid with the laser's hits, grown by ``inflate``, marked as obstacles
-    (free probability 0).
+    (free probability 0), and optionally segments between them (the gaps between furniture
+    legs, :func:`omnideep.navigation.legs.leg_gaps`).
 
     The floor-only bird's-eye view places an overhang (a plant's foliage, a chair's seat)
     beyond its true edge, and not at all once it is in the camera's blind disc; the scan
@@ -308,6 +310,8 @@ def with_laser_obstacles(
         max_range: readings at or beyond this are no hit, metres.
         inflate: each hit marks the cells within this distance, metres (what overhangs the
             scan plane: a plant's foliage beyond its pot).
+        gaps: ``(G, 2, 2)`` robot-frame segment end points, metres, marked (grown by
+            ``inflate``) as the hits are.
 
     Returns:
         ``(H_b, W_b)`` float32 grid (a new array).
@@ -320,6 +324,12 @@ def with_laser_obstacles(
     hit = np.isfinite(r) & (r < max_range - 1e-6)
     px = mount_x + r[hit] * np.cos(a[hit])
     py = r[hit] * np.sin(a[hit])
+    if gaps is not None and len(gaps):
+        g = np.asarray(gaps, np.float64).reshape(-1, 2, 2)
+        n = int(np.ceil(np.hypot(*(g[:, 1] - g[:, 0]).T).max() / (0.5 * resolution))) + 1
+        t = np.linspace(0.0, 1.0, n)[None, :, None]
+        pts = (g[:, :1] + t * (g[:, 1:] - g[:, :1])).reshape(-1, 2)
+        px, py = np.concatenate([px, pts[:, 0]]), np.concatenate([py, pts[:, 1]])
     rows, cols = out.shape
     row = np.rint((rows - 1) / 2.0 - px / resolution).astype(np.int64)
     col = np.rint((cols - 1) / 2.0 - py / resolution).astype(np.int64)

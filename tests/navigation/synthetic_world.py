@@ -111,3 +111,33 @@ def corridor_world(length=20.0, width=2.0, res=0.05) -> World2D:
     free[:, : int(0.2 / res)] = False
     free[:, -int(0.2 / res) :] = False
     return World2D(free, res)
+
+
+def box_edges(cx: float, cy: float, wx: float, wy: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The four edges of an axis-aligned box centred at ``(cx, cy)`` (robot frame, metres)."""
+    c = np.array(
+        [[cx - wx / 2, cy - wy / 2], [cx + wx / 2, cy - wy / 2], [cx + wx / 2, cy + wy / 2], [cx - wx / 2, cy + wy / 2]]
+    )
+    return [(c[k], c[(k + 1) % 4]) for k in range(4)]
+
+
+def laser_scan(
+    edges: list[tuple[np.ndarray, np.ndarray]], azimuths: np.ndarray, *, mount_x: float, max_range: float
+) -> np.ndarray:
+    """``(N,)`` ranges from a scanner at ``(mount_x, 0)`` (robot frame) to the nearest edge
+    along each azimuth, ``max_range`` where none is hit."""
+    origin = np.array([mount_x, 0.0])
+    out = np.full(np.shape(azimuths), float(max_range))
+    for k, a in enumerate(azimuths):
+        d = np.array([math.cos(a), math.sin(a)])
+        for p, q in edges:
+            e = q - p
+            den = d[0] * -e[1] - d[1] * -e[0]
+            if abs(den) < 1e-12:
+                continue
+            w = p - origin
+            t = (w[0] * -e[1] - w[1] * -e[0]) / den
+            s = (d[0] * w[1] - d[1] * w[0]) / den
+            if t > 0 and 0 <= s <= 1:
+                out[k] = min(out[k], t)
+    return out
