@@ -11,7 +11,9 @@ from typing import Any, Literal
 import yaml
 
 from omnideep.config import check_fields, config_from_dict
+from omnideep.mapping.inverse_sensor import InverseSensorConfig
 from omnideep.mapping.mcl import MCLConfig
+from omnideep.mapping.occupancy import OccupancyConfig
 from omnideep.navigation.missions import NavigationConfig
 from omnideep.sim.building import BuildingConfig
 from omnideep.sim.simulator import RigConfig
@@ -61,6 +63,13 @@ class RunConfig:
         map_range_gate: nearest-view fusion of the occupancy map, metres
             (:class:`omnideep.mapping.occupancy.OccupancyConfig` ``range_gate``; None: plain
             log-odds).
+        map_free_threshold: the occupancy map's, and localisation's, local grids take a cell
+            for floor where the perceived free probability is at least this
+            (:class:`omnideep.mapping.inverse_sensor.InverseSensorConfig` ``free_threshold``);
+            the behaviors keep ``free_threshold``. See docs/mapping.md.
+        map_p_min: a floor cell's occupancy in the map's update is clipped to at least this
+            (:class:`omnideep.mapping.occupancy.OccupancyConfig` ``p_min``): the evidence one
+            view gives for floor.
         particles: Monte Carlo localisation particles.
         mcl: the other parameters of Monte Carlo localisation
             (:class:`omnideep.mapping.mcl.MCLConfig`; its ``num_particles`` is ``particles``),
@@ -109,6 +118,8 @@ class RunConfig:
     map_resolution: float = 0.05
     map_max_range: float | None = 1.5
     map_range_gate: float | None = 0.3
+    map_free_threshold: float = 0.7
+    map_p_min: float = 0.25
     particles: int = 1500
     mcl: MCLConfig = field(default_factory=MCLConfig)
     localisation_steps: int = 150
@@ -133,6 +144,8 @@ class RunConfig:
                 "map_resolution": self.map_resolution > 0,
                 "map_max_range": self.map_max_range is None or self.map_max_range > 0,
                 "map_range_gate": self.map_range_gate is None or self.map_range_gate > 0,
+                "map_free_threshold": 0 < self.map_free_threshold < 1,
+                "map_p_min": 0 < self.map_p_min < 0.5,
                 "particles": self.particles >= 10,
                 "localisation_steps": self.localisation_steps >= 0,
                 "localisation_drive": self.localisation_drive in ("path", "wander"),
@@ -159,6 +172,15 @@ class RunConfig:
     @property
     def model_path(self) -> Path:
         return Path(self.model) if self.model else SHIPPED_MODEL
+
+    def map_inverse_sensor(self) -> InverseSensorConfig:
+        """The vision inverse sensor model of the occupancy map and of localisation's local
+        grids (``map_free_threshold``, ``map_max_range``)."""
+        return InverseSensorConfig(free_threshold=self.map_free_threshold, max_range=self.map_max_range)
+
+    def map_occupancy(self) -> OccupancyConfig:
+        """The occupancy map's filter (``map_p_min``, ``map_range_gate``)."""
+        return OccupancyConfig(p_min=self.map_p_min, range_gate=self.map_range_gate)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "run config") -> RunConfig:

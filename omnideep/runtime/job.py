@@ -146,11 +146,9 @@ def run_job(
         behaviors + mapping per frame, median), ``mcl_update_ms`` (median), plus details.
     """
     from omnideep.io import atomic_write_text
-    from omnideep.mapping.inverse_sensor import InverseSensorConfig
     from omnideep.mapping.mcap_log import McapLog
     from omnideep.mapping.nav2 import write_nav2_map
     from omnideep.mapping.occupancy import (
-        OccupancyConfig,
         OccupancyGrid,
         ground_truth_free,
         map_iou,
@@ -182,14 +180,14 @@ def run_job(
     nav = config.navigation
     arbiter = navigator(config.mission, nav)
     spec = map_spec(building, config.map_resolution)
-    occupancy = OccupancyGrid(spec, OccupancyConfig(range_gate=config.map_range_gate))
+    occupancy = OccupancyGrid(spec, config.map_occupancy())
     laser_map, semantic = OccupancyGrid(spec), SemanticMap(spec)
 
     def tick(phase: str, total: int) -> Callable[[int, str], None] | None:
         return None if progress is None else (lambda step, line: progress(phase, step + 1, total, line))
 
     # The map's and the localisation's view: the bird's-eye free space near the robot only.
-    near = InverseSensorConfig(max_range=config.map_max_range)
+    near = config.map_inverse_sensor()
     start = start_pose(building, rng)
     with McapLog(out / "run.mcap") as log:
         mission = run_mission(

@@ -103,7 +103,6 @@ def replay_localisation(run_dir: str | Path, config: RunConfig) -> dict[str, Any
         ``mcl_update_ms`` as in the job's ``metrics.json``, plus ``loc_errors_m`` and
         ``loc_yaw_errors_rad`` per frame.
     """
-    from omnideep.mapping.inverse_sensor import InverseSensorConfig
     from omnideep.runtime.benchmark import kidnap_frame
     from omnideep.runtime.job import _stats, build_perception, localisation_phase
     from omnideep.runtime.loop import World, map_spec
@@ -119,7 +118,7 @@ def replay_localisation(run_dir: str | Path, config: RunConfig) -> dict[str, Any
     world = World(building, Simulator(building, config.rig, nthreads=1), np.random.default_rng([seed, 7, 1]))
     loc, _ = localisation_phase(
         config, world, build_perception(config, building), run.occupancy, run.occupancy < 0.5, spec,
-        run.trajectory, InverseSensorConfig(max_range=config.map_max_range),
+        run.trajectory, config.map_inverse_sensor(),
     )
     return {
         "building_seed": seed,

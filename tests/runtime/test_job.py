@@ -107,6 +107,26 @@ def test_run_config_sets_localisation_parameters_with_one_particle_count(tmp_pat
         load_run_config(path)
 
 
+def test_run_config_sets_the_maps_floor_threshold_and_free_evidence(tmp_path):
+    path = tmp_path / "map.yaml"
+    path.write_text("map_free_threshold: 0.6\nmap_p_min: 0.3\nmap_max_range: 1.2\nmap_range_gate: null\n")
+    config = load_run_config(path)
+    inverse, occupancy = config.map_inverse_sensor(), config.map_occupancy()
+    assert (inverse.free_threshold, inverse.max_range) == (0.6, 1.2)
+    assert (occupancy.p_min, occupancy.range_gate) == (0.3, None)
+    # The behaviors' own threshold is another field, untouched.
+    assert config.free_threshold == RunConfig().free_threshold
+    # A weak floor answer (0.65) is floor for the map at 0.6, an obstacle at the default 0.7.
+    from omnideep.mapping.inverse_sensor import inverse_sensor_birdseye
+
+    free = np.full((21, 21), 0.65, np.float32)
+    assert inverse_sensor_birdseye(free, 0.05, config=inverse)[10, 12] < 0.5
+    assert inverse_sensor_birdseye(free, 0.05, config=RunConfig().map_inverse_sensor())[10, 12] >= 0.5
+    path.write_text("map_p_min: 0.6\n")
+    with pytest.raises(ValueError, match="map_p_min"):
+        load_run_config(path)
+
+
 def test_repository_default_config_loads(repo_root):
     config = load_run_config(repo_root / "configs" / "run" / "default.yaml")
     from omnideep.navigation.language import parse_mission
