@@ -129,7 +129,9 @@ class ArbiterConfig:
             the stage threads a doorway (``narrow``), metres.
         leg_gaps: with ``laser_safety``, the gaps between furniture legs in the scan
             (:mod:`omnideep.navigation.legs`: a table top or a chair seat overhangs them) are
-            marked as obstacles too, except while the stage threads a doorway.
+            marked as obstacles too (grown by 0.08 m), except while the stage threads a
+            doorway and is not yet ``past_opening`` (door passing's exit went on into the
+            room and drove 20118 and 40011 at tables 0.5-1.2 m past the door line).
         bump_frames: a forward command the odometry did not follow (the robot is held
             against something it does not see: a table top above the laser, beyond where the
             floor-only view puts it) marks an obstacle just ahead of where the robot stood,
@@ -692,11 +694,9 @@ class Arbiter:
                 percept,
                 free=self.bumps.mark(percept.free, percept.resolution, percept.odometry),
             )
-        threading = (
-            self._stages is not None
-            and self._stage < len(self._stages)
-            and bool(getattr(self._stages[self._stage], "narrow", False))
-        )
+        current = self._stages[self._stage] if self._stages is not None and self._stage < len(self._stages) else None
+        threading = bool(getattr(current, "narrow", False))
+        past_opening = bool(getattr(current, "past_opening", False))
         if (
             self.config.laser_safety
             and percept.free is not None
@@ -715,12 +715,13 @@ class Arbiter:
                     # Threading a doorway, the frame's hits are not grown (no overhang
                     # there): grown, they closed 0.9 m doors to the narrow strip.
                     inflate=self.config.narrow_laser_inflate if threading else 0.08,
-                    gaps=None if threading or not self.config.leg_gaps else leg_gaps(
+                    gaps=None if not self.config.leg_gaps or (threading and not past_opening) else leg_gaps(
                         scan_legs(
                             percept.laser, percept.laser_azimuth,
                             mount_x=percept.laser_mount_x, max_range=percept.laser_max_range,
                         )
                     ),
+                    gap_inflate=0.08,
                 ),
             )
         if self._memory is not None and percept.free is not None:

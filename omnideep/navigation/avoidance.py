@@ -292,6 +292,7 @@ def with_laser_obstacles(
     max_range: float = math.inf,
     inflate: float = 0.08,
     gaps: np.ndarray | None = None,
+    gap_inflate: float | None = None,
 ) -> np.ndarray:
     """The bird's-eye grid with the laser's hits, grown by ``inflate``, marked as obstacles
     (free probability 0), and optionally segments between them (the gaps between furniture
@@ -310,8 +311,8 @@ def with_laser_obstacles(
         max_range: readings at or beyond this are no hit, metres.
         inflate: each hit marks the cells within this distance, metres (what overhangs the
             scan plane: a plant's foliage beyond its pot).
-        gaps: ``(G, 2, 2)`` robot-frame segment end points, metres, marked (grown by
-            ``inflate``) as the hits are.
+        gaps: ``(G, 2, 2)`` robot-frame segment end points, metres, marked as the hits are.
+        gap_inflate: the gaps are grown by this, metres (None: ``inflate``).
 
     Returns:
         ``(H_b, W_b)`` float32 grid (a new array).
@@ -322,14 +323,18 @@ def with_laser_obstacles(
     if r.shape != a.shape:
         raise ValueError(f"laser ranges {r.shape} and azimuths {a.shape} must have the same shape")
     hit = np.isfinite(r) & (r < max_range - 1e-6)
-    px = mount_x + r[hit] * np.cos(a[hit])
-    py = r[hit] * np.sin(a[hit])
+    _mark(out, mount_x + r[hit] * np.cos(a[hit]), r[hit] * np.sin(a[hit]), resolution, inflate)
     if gaps is not None and len(gaps):
         g = np.asarray(gaps, np.float64).reshape(-1, 2, 2)
         n = int(np.ceil(np.hypot(*(g[:, 1] - g[:, 0]).T).max() / (0.5 * resolution))) + 1
         t = np.linspace(0.0, 1.0, n)[None, :, None]
         pts = (g[:, :1] + t * (g[:, 1:] - g[:, :1])).reshape(-1, 2)
-        px, py = np.concatenate([px, pts[:, 0]]), np.concatenate([py, pts[:, 1]])
+        _mark(out, pts[:, 0], pts[:, 1], resolution, inflate if gap_inflate is None else gap_inflate)
+    return out
+
+
+def _mark(out: np.ndarray, px: np.ndarray, py: np.ndarray, resolution: float, inflate: float) -> None:
+    """Set the cells of ``out`` within ``inflate`` of the robot-frame points ``(px, py)`` to 0."""
     rows, cols = out.shape
     row = np.rint((rows - 1) / 2.0 - px / resolution).astype(np.int64)
     col = np.rint((cols - 1) / 2.0 - py / resolution).astype(np.int64)
@@ -340,7 +345,6 @@ def with_laser_obstacles(
     col = (col[:, None] + dc[disc][None, :]).ravel()
     inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
     out[row[inside], col[inside]] = 0.0
-    return out
 
 
 def _candidate_headings(config: AvoidanceConfig, desired: float) -> np.ndarray:

@@ -93,6 +93,9 @@ class DoorPassingConfig:
         exit_distance: distance driven straight on after the posts pass, metres.
         exit_beyond: if given, the exit also ends once the robot is this far beyond the
             door line (the door as recorded when the exit began), metres.
+        exit_clear: in the exit, once the robot's centre is this far beyond the recorded door
+            line it is clear of the opening (``past_opening``: the 0.26 m footprint clears a
+            0.15 m wall 0.34 m from its centre line), metres.
         exit_past: the traversal is also through once the door EKF (predicted by odometry
             while servoing) puts the robot this far beyond the door line, metres (the
             perception may keep reporting a door ahead from inside the doorway).
@@ -131,6 +134,7 @@ class DoorPassingConfig:
     exit_aperture: float = math.radians(150.0)
     exit_distance: float = 1.0
     exit_beyond: float | None = None
+    exit_clear: float = 0.45
     exit_past: float = 0.3
     lost_frames: int = 5
     closed_frames: int = 3
@@ -161,6 +165,7 @@ class DoorPassingConfig:
                 "exit_distance": self.exit_distance >= 0,
                 "exit_beyond": self.exit_beyond is None or self.exit_beyond > 0,
                 "exit_past": self.exit_past > 0,
+                "exit_clear": self.exit_clear > 0,
                 "lost_frames": self.lost_frames >= 1,
                 "closed_frames": self.closed_frames >= 1,
                 "hold_frames": self.hold_frames >= 1,
@@ -308,6 +313,13 @@ class DoorTraversal:
         strip then, :class:`omnideep.navigation.avoidance.AvoidanceConfig`)."""
         return self.phase in ("servo", "exit")
 
+    @property
+    def past_opening(self) -> bool:
+        """Whether the exit has carried the robot ``exit_clear`` beyond the door line (as of
+        the last frame): the arbiter then marks the gaps between furniture legs again
+        (:class:`omnideep.navigation.arbitration.ArbiterConfig` ``leg_gaps``)."""
+        return self.phase == "exit" and self._past_opening
+
     def __init__(
         self,
         bearing: float | None = None,
@@ -341,6 +353,7 @@ class DoorTraversal:
         self._door_heading: float | None = None
         self._exit_yaw: float | None = None
         self._exit_door: np.ndarray | None = None  # (x, y, yaw) odom: yaw points the way through
+        self._past_opening = False  # in the exit: exit_clear beyond the door line
         self.held = False
 
     def _start(self, odometry: np.ndarray) -> None:
@@ -384,6 +397,7 @@ class DoorTraversal:
             self._start(o)
         s = self._track(percept)
         if self.phase == "exit":
+            self._past_opening = self._beyond(o) >= c.exit_clear
             # Step: on along the way through (heading hold): obstacle avoidance may turn the
             # robot while it leaves the doorway, and "straight on" then went back.
             assert self._exit_from is not None and self._exit_yaw is not None

@@ -384,33 +384,6 @@ def test_laser_hits_are_not_grown_while_threading_a_doorway():
     assert status(Scripted(frames=10)) == "avoiding"
 
 
-def test_the_gap_between_two_table_legs_ahead_is_avoided():
-    """The laser sees two legs 1.2 m apart, 1 m ahead, and the floor-only view sees the floor
-    between them (under the table top) free: with ``leg_gaps`` the gap is an obstacle and
-    obstacle avoidance takes over; without it the stage drives on between the legs."""
-    az = np.linspace(-np.pi / 2, np.pi / 2, 181)
-    edges = box_edges(3.5, 0.0, 0.2, 8.0) + box_edges(1.0, -0.6, 0.05, 0.05) + box_edges(1.0, 0.6, 0.05, 0.05)
-    ranges = laser_scan(edges, az, mount_x=0.16, max_range=8.0)
-
-    def status(leg_gaps):
-        arbiter = Arbiter(
-            [TripletBehavior("drive", None, lambda: [Scripted(frames=10)], None)],
-            ArbiterConfig(leg_gaps=leg_gaps),
-        )
-        reports = []
-        for k in range(2):
-            p = frame(0.2 * k)
-            p = Percept(
-                time=p.time, odometry=p.odometry, free=p.free, place=p.place,
-                laser=ranges, laser_azimuth=az, laser_mount_x=0.16, laser_max_range=8.0,
-            )
-            reports.append(arbiter.step(p)[1].status)
-        return reports[-1]
-
-    assert status(False) == "running"
-    assert status(True) == "avoiding"
-
-
 def test_a_stage_failing_where_the_end_place_is_reached_goes_to_the_end_check():
     """A door traversal that loses the door once inside the room: the place recogniser says
     room (an end place, not a start place), so the end check decides, not the stage."""
@@ -433,3 +406,40 @@ def test_a_stage_failing_where_the_end_place_is_reached_goes_to_the_end_check():
         run(arbiter, [frame(0.2 * k, place=place if k else "corridor") for k in range(12)])
         (result,) = arbiter.results
         assert result.status == "failed" and len(result.retried) == 1
+
+
+class PastTheOpening(Threading):
+    """A threading stage whose robot is past the opening (door passing's exit, on into the room)."""
+
+    past_opening = True
+
+
+def test_the_gap_between_two_table_legs_ahead_is_avoided():
+    """The laser sees two legs 1.2 m apart, 1 m ahead, and the floor-only view sees the floor
+    between them (under the table top) free: with ``leg_gaps`` the gap is an obstacle and
+    obstacle avoidance takes over; without it the stage drives on between the legs. A stage
+    threading a doorway sees the gaps only once it is past the opening (door passing's exit
+    going on into the room)."""
+    az = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    edges = box_edges(3.5, 0.0, 0.2, 8.0) + box_edges(1.0, -0.6, 0.05, 0.05) + box_edges(1.0, 0.6, 0.05, 0.05)
+    ranges = laser_scan(edges, az, mount_x=0.16, max_range=8.0)
+
+    def status(leg_gaps, stage=Scripted):
+        arbiter = Arbiter(
+            [TripletBehavior("drive", None, lambda: [stage(frames=10)], None)],
+            ArbiterConfig(leg_gaps=leg_gaps),
+        )
+        reports = []
+        for k in range(2):
+            p = frame(0.2 * k)
+            p = Percept(
+                time=p.time, odometry=p.odometry, free=p.free, place=p.place,
+                laser=ranges, laser_azimuth=az, laser_mount_x=0.16, laser_max_range=8.0,
+            )
+            reports.append(arbiter.step(p)[1].status)
+        return reports[-1]
+
+    assert status(False) == "running"
+    assert status(True) == "avoiding"
+    assert status(True, Threading) == "running"
+    assert status(True, PastTheOpening) == "avoiding"

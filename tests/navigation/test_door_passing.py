@@ -148,6 +148,7 @@ def test_traversal_ends_past_the_door_even_if_a_door_stays_in_view(beyond):
     c = stage.config
     door_range = c.ekf.width_prior / 2 / math.tan(aperture / 2)
     x, out, travelled_at_exit = 0.0, None, None
+    past = []  # (beyond the door line, past_opening) on the exit's frames
     for k in range(200):
         percept = Percept(
             time=0.2 * k,
@@ -157,7 +158,12 @@ def test_traversal_ends_past_the_door_even_if_a_door_stays_in_view(beyond):
             door_azimuth=az,
             door_state=state,
         )
+        was_exit = stage.phase == "exit"
         out = stage.step(percept)
+        if was_exit:
+            past.append((x - door_range, stage.past_opening))
+        elif stage.phase != "exit":
+            assert not stage.past_opening
         if stage.phase == "exit" and travelled_at_exit is None:
             travelled_at_exit = x
         if out.done:
@@ -165,6 +171,9 @@ def test_traversal_ends_past_the_door_even_if_a_door_stays_in_view(beyond):
         x += out.command.v * 0.2
     assert out is not None and out.done and not out.failed
     assert travelled_at_exit == pytest.approx(door_range + c.exit_past, abs=0.06)
+    # The exit is clear of the opening once exit_clear beyond the door line, not before.
+    assert past and all(p == (b >= c.exit_clear) for b, p in past)
+    assert {p for _, p in past} == {True, False}
     if beyond is None:
         assert x == pytest.approx(door_range + c.exit_past + c.exit_distance, abs=0.1)
     else:
