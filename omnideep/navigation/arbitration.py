@@ -83,6 +83,11 @@ __all__ = [
     "Arbiter",
 ]
 
+#: Growth of the laser's hits, and of the gaps between furniture legs, in the bird's-eye grid
+#: the behaviors see (the hits are grown by ``ArbiterConfig.narrow_laser_inflate`` instead
+#: while a stage threads a doorway), metres.
+_LASER_INFLATE = 0.08
+
 Status = Literal[
     "running",
     "avoiding",
@@ -714,14 +719,14 @@ class Arbiter:
                     max_range=percept.laser_max_range,
                     # Threading a doorway, the frame's hits are not grown (no overhang
                     # there): grown, they closed 0.9 m doors to the narrow strip.
-                    inflate=self.config.narrow_laser_inflate if threading else 0.08,
+                    inflate=self.config.narrow_laser_inflate if threading else _LASER_INFLATE,
                     gaps=None if not self.config.leg_gaps or (threading and not past_opening) else leg_gaps(
                         scan_legs(
                             percept.laser, percept.laser_azimuth,
                             mount_x=percept.laser_mount_x, max_range=percept.laser_max_range,
                         )
                     ),
-                    gap_inflate=0.08,
+                    gap_inflate=_LASER_INFLATE,
                 ),
             )
         if self._memory is not None and percept.free is not None:

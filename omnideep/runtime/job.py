@@ -66,14 +66,14 @@ def localisation_phase(
     known_free: np.ndarray,
     spec: Any,
     trajectory: Any,
-    inverse_sensor: Any,
     progress: Callable[[int, str], None] | None = None,
 ) -> tuple[Any, str]:
     """The job's global localisation on a map, from a new unknown start.
 
     Args:
-        config: the run config (``mcl``, ``particles``, the drive, convergence and
-            ``kidnap_at``; its ``seed`` seeds the particle filter).
+        config: the run config (``mcl``, ``particles``, the drive, convergence,
+            ``kidnap_at`` and the local grids' inverse sensor model,
+            :meth:`RunConfig.map_inverse_sensor`; its ``seed`` seeds the particle filter).
         world: the simulated robot (:class:`omnideep.runtime.loop.World`); its generator
             draws the start.
         perception: frames to percepts.
@@ -83,7 +83,6 @@ def localisation_phase(
             view against the map.
         spec: the map's grid (:class:`omnideep.mapping.occupancy.GridSpec`).
         trajectory: ``(T, 3)`` the mission's poses, the route the ``path`` drive replays.
-        inverse_sensor: the local grids' inverse sensor model.
         progress: called with ``(step, status line)`` each frame.
 
     Returns:
@@ -116,7 +115,8 @@ def localisation_phase(
         steps=config.localisation_steps, speed=config.localisation_speed,
         converged_within=config.converged_within, converged_frames=config.converged_frames,
         converged_yaw_within=config.converged_yaw_within,
-        kidnap_at=config.kidnap_at, mapped=mapped, inverse_sensor=inverse_sensor, progress=progress,
+        kidnap_at=config.kidnap_at, mapped=mapped, inverse_sensor=config.map_inverse_sensor(),
+        progress=progress,
     )
     return outcome, ("path" if drive is not None else "wander")
 
@@ -186,22 +186,21 @@ def run_job(
     def tick(phase: str, total: int) -> Callable[[int, str], None] | None:
         return None if progress is None else (lambda step, line: progress(phase, step + 1, total, line))
 
-    # The map's and the localisation's view: the bird's-eye free space near the robot only.
-    near = config.map_inverse_sensor()
     start = start_pose(building, rng)
     with McapLog(out / "run.mcap") as log:
         mission = run_mission(
             world, perception, arbiter, start=start, occupancy=occupancy, laser_map=laser_map,
             semantic=semantic, rig=config.rig, rate_hz=config.rate_hz, max_steps=config.max_steps,
             local_size=config.birdseye_size, log=log, image_every=config.mcap_image_every, faults=config.faults,
-            inverse_sensor=near,
+            # The map's (and localisation's) view: the bird's-eye free space near the robot only.
+            inverse_sensor=config.map_inverse_sensor(),
             progress=tick("mission", config.max_steps),
         )
         probs = occupancy.probabilities()
         log.grid(mission.steps / config.rate_hz, probs, spec)
         # Global localisation on the map just built, from a new unknown start.
         loc, drive = localisation_phase(
-            config, world, perception, probs, occupancy.free_mask(), spec, mission.trajectory, near,
+            config, world, perception, probs, occupancy.free_mask(), spec, mission.trajectory,
             progress=tick("localisation", config.localisation_steps),
         )
         for k, (truth, est) in enumerate(zip(loc.truth, loc.estimates, strict=True)):

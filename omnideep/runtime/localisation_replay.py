@@ -118,7 +118,7 @@ def replay_localisation(run_dir: str | Path, config: RunConfig) -> dict[str, Any
     world = World(building, Simulator(building, config.rig, nthreads=1), np.random.default_rng([seed, 7, 1]))
     loc, _ = localisation_phase(
         config, world, build_perception(config, building), run.occupancy, run.occupancy < 0.5, spec,
-        run.trajectory, config.map_inverse_sensor(),
+        run.trajectory,
     )
     return {
         "building_seed": seed,

@@ -14,15 +14,11 @@ MAX_RANGE = 8.0
 RES, SIZE = 0.05, (120, 120)
 
 
-def box(cx: float, cy: float, wx: float, wy: float):
-    return box_edges(cx, cy, wx, wy)
-
-
 def scan(edges) -> np.ndarray:
     return laser_scan(edges, AZ, mount_x=MOUNT, max_range=MAX_RANGE)
 
 
-WALL = box(3.5, 0.0, 0.2, 8.0)  # the far wall behind everything
+WALL = box_edges(3.5, 0.0, 0.2, 8.0)  # the far wall behind everything
 
 
 def legs_of(edges):
@@ -31,7 +27,7 @@ def legs_of(edges):
 
 def test_two_table_legs_are_found_and_the_gap_between_them_is_an_obstacle():
     # The near side of a table 1 m ahead: legs 1.2 m apart, 0.05 m square.
-    edges = WALL + box(1.0, -0.6, 0.05, 0.05) + box(1.0, 0.6, 0.05, 0.05)
+    edges = WALL + box_edges(1.0, -0.6, 0.05, 0.05) + box_edges(1.0, 0.6, 0.05, 0.05)
     legs = legs_of(edges)
     assert len(legs) == 2
     order = np.argsort(legs[:, 1])
@@ -50,7 +46,7 @@ def test_two_table_legs_are_found_and_the_gap_between_them_is_an_obstacle():
 
 def test_a_wall_seen_end_on_is_not_a_leg():
     # A 0.15 m wall running away from the robot, its end 1 m ahead (a door jamb's face).
-    edges = WALL + box(1.5, 0.5, 1.0, 0.15) + box(1.0, -0.6, 0.05, 0.05)
+    edges = WALL + box_edges(1.5, 0.5, 1.0, 0.15) + box_edges(1.0, -0.6, 0.05, 0.05)
     legs = legs_of(edges)
     assert len(legs) == 1
     np.testing.assert_allclose(legs[0], [1.0, -0.6], atol=0.04)
@@ -59,7 +55,7 @@ def test_a_wall_seen_end_on_is_not_a_leg():
 
 def test_a_leg_in_front_of_a_near_surface_is_not_free_standing():
     # A leg pressed against a cabinet face: its neighbours read no farther than it.
-    edges = WALL + box(1.2, 0.0, 0.3, 1.0) + box(1.03, 0.0, 0.05, 0.05)
+    edges = WALL + box_edges(1.2, 0.0, 0.3, 1.0) + box_edges(1.03, 0.0, 0.05, 0.05)
     assert len(legs_of(edges)) == 0
 
 
